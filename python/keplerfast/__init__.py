@@ -1,0 +1,38 @@
+"""keplerfast: symplectic integration of the simple and spherical pendulum and the
+gravitational two-body (Kepler) problem, with a Rust core that runs big batches of
+independent orbits on all cores.
+
+    >>> import keplerfast as kf
+    >>> traj = kf.integrate(kf.Kepler(), [1, 0, 0, 0, 1.2, 0], dt=1e-3, steps=10_000)
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+from . import _core
+from .analytic import Elements, elements, kepler_period, orbit_radius, areal_velocity, propagate_kepler
+from .simulation import Simulation, Trajectory, integrate
+from .systems import Kepler, System
+
+try:
+    __version__ = version("keplerfast")
+except PackageNotFoundError:  # running from a source tree
+    __version__ = "0+unknown"
+
+simd_level = _core.simd_level
+
+__all__ = [
+    "Elements",
+    "Kepler",
+    "Simulation",
+    "System",
+    "Trajectory",
+    "areal_velocity",
+    "elements",
+    "integrate",
+    "kepler_period",
+    "orbit_radius",
+    "propagate_kepler",
+    "simd_level",
+]

@@ -1,0 +1,89 @@
+"""Checks of user input, run before any work starts. Each raises with a message that
+names the parameter, the value and what is allowed."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def real(name: str, value: Any) -> float:
+    """A real number (not a bool, not a string)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name}: expected a real number, got {value!r} ({type(value).__name__})")
+    return float(value)
+
+
+def finite(name: str, value: Any) -> float:
+    v = real(name, value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {v}")
+    return v
+
+
+def positive(name: str, value: Any) -> float:
+    v = finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name}: must be finite and positive, got {v}")
+    return v
+
+
+def non_negative(name: str, value: Any) -> float:
+    v = finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name}: must be finite and non-negative, got {v}")
+    return v
+
+
+def count(name: str, value: Any, minimum: int = 0) -> int:
+    """A whole number >= minimum (numpy integers welcome, floats and bools not)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name}: expected an integer, got {value!r} ({type(value).__name__})")
+    v = int(value)
+    if v < minimum:
+        raise ValueError(f"{name}: must be an integer >= {minimum}, got {v}")
+    return v
+
+
+def float_array(name: str, value: Any) -> NDArray[np.float64]:
+    """A float64 array: real numeric input is converted (as numpy users expect);
+    complex, object, string and boolean arrays are refused."""
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # ragged lists and the like
+        raise TypeError(f"{name}: expected an array of real numbers ({exc})") from None
+    if arr.dtype.kind not in "fiu":
+        raise TypeError(f"{name}: expected an array of real numbers, got dtype {arr.dtype}")
+    return np.asarray(arr, dtype=np.float64)
+
+
+def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
+    """A finite state array `(..., dim)`, as a fresh C-contiguous float64 array."""
+    arr = float_array(name, value)
+    if arr.ndim == 0 or arr.shape[-1] != dim:
+        raise ValueError(
+            f"{name}: expected shape (..., {dim}) (the last axis holds the state), got {arr.shape}"
+        )
+    if arr.size == 0:
+        raise ValueError(f"{name}: the batch is empty (shape {arr.shape})")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(f"{name}: every value must be finite; found {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+    return np.array(arr, dtype=np.float64, order="C", copy=True)
+
+
+def physical_memory_bytes() -> int:
+    try:
+        return int(os_sysconf("SC_PHYS_PAGES") * os_sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+def os_sysconf(name: str) -> int:
+    import os
+
+    return int(os.sysconf(name))

@@ -1,0 +1,130 @@
+"""The seed's closed-form results for the Kepler problem and the exact two-body
+propagator every integrator is checked against."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from . import _validation as check
+
+FloatArray = NDArray[np.float64]
+
+# Below this, an eccentricity or inclination is treated as zero when choosing the
+# reference directions of degenerate (circular, equatorial) orbits.
+_DEGENERATE = 1e-12
+
+
+@dataclass(frozen=True)
+class Elements:
+    """Orbital elements of Kepler states; every field has the batch shape.
+
+    `ell` semi-latus rectum h²/GM, `e` eccentricity, `a` semi-major axis (negative when
+    unbound, inf when parabolic), `period` (NaN when unbound), `r_peri`, `r_apo` (inf
+    when unbound), `inclination`, `raan`, `arg_peri`, `true_anomaly` (radians; the node
+    line is the x axis for equatorial orbits, the pericentre the node for circular ones),
+    `energy` ½v² − GM/r and `h` = |r × v|.
+    """
+
+    ell: FloatArray
+    e: FloatArray
+    a: FloatArray
+    period: FloatArray
+    r_peri: FloatArray
+    r_apo: FloatArray
+    inclination: FloatArray
+    raan: FloatArray
+    arg_peri: FloatArray
+    true_anomaly: FloatArray
+    energy: FloatArray
+    h: FloatArray
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n == 0.0, 1.0, n)
+
+
+def _angle_in_plane(frm: FloatArray, to: FloatArray, normal: FloatArray) -> FloatArray:
+    """The angle from `frm` to `to` about `normal`, in [0, 2π)."""
+    s = np.einsum("...i,...i", np.cross(frm, to), normal)
+    c = np.einsum("...i,...i", frm, to)
+    return np.mod(np.arctan2(s, c), 2 * np.pi)
+
+
+def elements(gm: float, y: ArrayLike) -> Elements:
+    """Orbital elements of Kepler states `y` `(..., 6)` for G(m1 + m2) = gm."""
+    gm = check.positive("gm", gm)
+    s = check.states("y", y, 6)
+    r, v = s[..., :3], s[..., 3:]
+    rn = np.linalg.norm(r, axis=-1)
+    if np.any(rn == 0.0):
+        raise ValueError("y: a state has r = 0, where the elements are undefined")
+    hv = np.cross(r, v)
+    h = np.linalg.norm(hv, axis=-1)
+    energy = 0.5 * np.einsum("...i,...i", v, v) - gm / rn
+    e_vec = np.cross(v, hv) / gm - r / rn[..., None]
+    e = np.linalg.norm(e_vec, axis=-1)
+    ell = h**2 / gm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(energy == 0.0, np.inf, -gm / (2.0 * energy))
+        period = np.where(a > 0, 2 * np.pi * np.sqrt(np.abs(a) ** 3 / gm), np.nan)
+        r_apo = np.where(e < 1.0, ell / (1.0 - e), np.inf)
+    r_peri = ell / (1.0 + e)
+    h_hat = _unit(hv)
+    inclination = np.arccos(np.clip(h_hat[..., 2], -1.0, 1.0))
+    z = np.zeros_like(r)
+    z[..., 2] = 1.0
+    node = np.cross(z, hv)
+    x_axis = np.zeros_like(r)
+    x_axis[..., 0] = 1.0
+    equatorial = np.linalg.norm(node, axis=-1) <= _DEGENERATE * np.maximum(h, 1e-300)
+    node_hat = np.where(equatorial[..., None], x_axis, _unit(node))
+    raan = np.where(equatorial, 0.0, np.mod(np.arctan2(node_hat[..., 1], node_hat[..., 0]), 2 * np.pi))
+    circular = e <= _DEGENERATE
+    peri_hat = np.where(circular[..., None], node_hat, _unit(e_vec))
+    arg_peri = np.where(circular, 0.0, _angle_in_plane(node_hat, peri_hat, h_hat))
+    true_anomaly = _angle_in_plane(peri_hat, r, h_hat)
+    return Elements(ell, e, a, period, r_peri, r_apo, inclination, raan, arg_peri, true_anomaly, energy, h)
+
+
+def orbit_radius(ell: ArrayLike, e: ArrayLike, phi: ArrayLike) -> FloatArray:
+    """The orbit equation r = ℓ / (1 + e cos φ), φ measured from pericentre."""
+    return np.asarray(ell, dtype=float) / (1.0 + np.asarray(e, dtype=float) * np.cos(np.asarray(phi, dtype=float)))
+
+
+def kepler_period(gm: float, a: ArrayLike) -> FloatArray:
+    """Kepler's third law, T = 2π √(a³/GM) (NaN for a ≤ 0, an unbound orbit)."""
+    gm = check.positive("gm", gm)
+    a = np.asarray(a, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.where(a > 0, 2 * np.pi * np.sqrt(np.abs(a) ** 3 / gm), np.nan)
+
+
+def areal_velocity(y: ArrayLike) -> FloatArray:
+    """Kepler's second law: dA/dt = |r × v| / 2 for Kepler states `(..., 6)`."""
+    s = check.states("y", y, 6)
+    return 0.5 * np.linalg.norm(np.cross(s[..., :3], s[..., 3:]), axis=-1)
+
+
+def propagate_kepler(gm: float, y0: ArrayLike, t: ArrayLike) -> FloatArray:
+    """The exact two-body solution (universal variables) from `y0` `(..., 6)` at time(s)
+    `t`: a scalar `t` gives `(..., 6)`, a 1-D `t` of length k gives `(..., k, 6)`."""
+    gm = check.positive("gm", gm)
+    s = check.states("y0", y0, 6)
+    times = check.float_array("t", t)
+    if times.ndim > 1:
+        raise ValueError(f"t: expected a scalar or a 1-D array of times, got shape {times.shape}")
+    if not np.all(np.isfinite(times)):
+        raise ValueError("t: every time must be finite")
+    batch = s.shape[:-1]
+    flat = s.reshape(-1, 6)
+    tt = np.ascontiguousarray(np.atleast_1d(times))
+    out, failed = _core.propagate_kepler(gm, flat, tt)
+    if failed:
+        raise ValueError(f"y0: the Kepler solver did not converge for {failed} of the states (r = 0?)")
+    out = out.reshape(batch + (tt.size, 6))
+    return out[..., 0, :] if times.ndim == 0 else out

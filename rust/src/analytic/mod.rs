@@ -1,0 +1,3 @@
+//! Exact solutions the integrators are checked against and build on.
+
+pub mod universal;

@@ -1,0 +1,248 @@
+//! The inner loop over one block: steps, the per-step monitor, fault detection with
+//! exact replay, and saving. Everything `integrate`, `Simulation`, batches and the
+//! benchmarks run ends up here.
+
+use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
+use crate::lanes::{Block, Lanes, Update};
+use crate::systems::{Fault, SplitHamiltonian};
+
+/// Steps between fault checks. A lane that faults inside a chunk is replayed alone
+/// from the chunk's start, one checked step at a time, so its stopping point is exact.
+pub const CHECK_INTERVAL: u64 = 64;
+
+/// How one step is taken.
+#[derive(Clone, Debug)]
+pub enum Stepper {
+    Splitting(ScaledSplitting),
+    Rk4(f64),
+}
+
+/// An orbit that stopped early: where, why, and its last regular state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stop<const N: usize> {
+    pub fault: Fault,
+    /// Steps completed (since the engine started) before the faulting step.
+    pub step: u64,
+    pub state: [f64; N],
+    pub comp: [f64; N],
+    pub max_energy_error: f64,
+    pub max_angular_momentum_error: f64,
+}
+
+/// Reference invariants and running maxima of each lane's errors.
+#[derive(Clone, Copy, Debug)]
+pub struct Monitor<const L: usize> {
+    pub e0: Lanes<L>,
+    pub h0: [Lanes<L>; 3],
+    pub max_de: Lanes<L>,
+    pub max_dh: Lanes<L>,
+}
+
+impl<const L: usize> Monitor<L> {
+    pub fn new<S: SplitHamiltonian<N>, const N: usize>(sys: &S, b: &Block<N, L>) -> Self {
+        Monitor {
+            e0: sys.energy(&b.s),
+            h0: sys.angular_momentum(&b.s),
+            max_de: [0.0; L],
+            max_dh: [0.0; L],
+        }
+    }
+
+    #[inline(always)]
+    fn observe<S: SplitHamiltonian<N>, const N: usize>(&mut self, sys: &S, s: &[Lanes<L>; N]) {
+        let e = sys.energy(s);
+        for l in 0..L {
+            let scale = if self.e0[l] == 0.0 { 1.0 } else { self.e0[l].abs() };
+            self.max_de[l] = self.max_de[l].max((e[l] - self.e0[l]).abs() / scale);
+        }
+        if S::HAS_ANGULAR_MOMENTUM {
+            let h = sys.angular_momentum(s);
+            for l in 0..L {
+                let d2 = (0..3).map(|i| (h[i][l] - self.h0[i][l]).powi(2)).sum::<f64>();
+                let n2 = (0..3).map(|i| self.h0[i][l].powi(2)).sum::<f64>();
+                let scale = if n2 == 0.0 { 1.0 } else { n2.sqrt() };
+                self.max_dh[l] = self.max_dh[l].max(d2.sqrt() / scale);
+            }
+        }
+    }
+
+    fn lane(&self, l: usize) -> Monitor<1> {
+        Monitor {
+            e0: [self.e0[l]],
+            h0: [[self.h0[0][l]], [self.h0[1][l]], [self.h0[2][l]]],
+            max_de: [self.max_de[l]],
+            max_dh: [self.max_dh[l]],
+        }
+    }
+}
+
+/// One block's complete engine state.
+#[derive(Clone, Debug)]
+pub struct BlockState<const N: usize, const L: usize> {
+    pub block: Block<N, L>,
+    pub monitor: Option<Monitor<L>>,
+    pub stops: [Option<Stop<N>>; L],
+    /// Lanes holding real orbits; the rest pad the block.
+    pub lanes: usize,
+}
+
+/// Where a block writes its saved states: `lanes` slabs of `rows_total × dim` values,
+/// starting at row `row_offset` of each slab.
+pub struct SaveTarget<'a> {
+    pub out: &'a mut [f64],
+    pub rows_total: usize,
+    pub row_offset: usize,
+    pub dim: usize,
+}
+
+#[inline(always)]
+fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    b: &mut Block<N, L>,
+    rate: &mut [Lanes<L>; N],
+    monitor: &mut Option<Monitor<L>>,
+    steps: u64,
+) {
+    for _ in 0..steps {
+        match stepper {
+            Stepper::Splitting(c) => splitting_step::<S, U, N, L>(sys, c, b, rate),
+            Stepper::Rk4(h) => rk4_step::<S, U, N, L>(sys, b, *h),
+        }
+        if let Some(m) = monitor.as_mut() {
+            m.observe(sys, &b.s);
+        }
+    }
+}
+
+fn initial_rate<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    b: &mut Block<N, L>,
+) -> [Lanes<L>; N] {
+    let mut rate = [[0.0; L]; N];
+    if matches!(stepper, Stepper::Splitting(_)) {
+        sys.kick_rate(b, &mut rate);
+    }
+    rate
+}
+
+/// Replays one lane of a chunk step by step from its start and returns where it stops.
+fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    start: &BlockState<N, L>,
+    lane: usize,
+    steps_before: u64,
+    chunk: u64,
+) -> Option<Stop<N>> {
+    let mut b = Block::<N, 1>::from_states(&[start.block.lane(lane)]);
+    b.set_lane(0, &start.block.lane(lane), &start.block.lane_comp(lane));
+    let mut monitor = start.monitor.as_ref().map(|m| m.lane(lane));
+    let mut rate = initial_rate(sys, stepper, &mut b);
+    for j in 0..chunk {
+        let (prev, prev_comp, prev_monitor) = (b.lane(0), b.lane_comp(0), monitor);
+        b.closest = [f64::INFINITY];
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1);
+        if let Some(fault) = sys.fault(&b.lane(0), b.closest[0]) {
+            return Some(Stop {
+                fault,
+                step: steps_before + j,
+                state: prev,
+                comp: prev_comp,
+                max_energy_error: prev_monitor.map_or(f64::NAN, |m| m.max_de[0]),
+                max_angular_momentum_error: prev_monitor.map_or(f64::NAN, |m| m.max_dh[0]),
+            });
+        }
+    }
+    None
+}
+
+/// A stopped lane keeps being computed with its block; give it a running neighbour's
+/// state so that it carries regular numbers (no overflow or subnormal slow paths).
+fn park_lane<const N: usize, const L: usize>(bs: &mut BlockState<N, L>, lane: usize) {
+    if let Some(donor) = (0..bs.lanes).find(|&l| bs.stops[l].is_none()) {
+        let (s, c) = (bs.block.lane(donor), bs.block.lane_comp(donor));
+        bs.block.set_lane(lane, &s, &c);
+    }
+}
+
+fn save_rows<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+    sys: &S,
+    bs: &BlockState<N, L>,
+    target: &mut SaveTarget<'_>,
+    row: usize,
+) {
+    let dim = target.dim;
+    for lane in 0..bs.lanes {
+        let at = (lane * target.rows_total + target.row_offset + row) * dim;
+        let dst = &mut target.out[at..at + dim];
+        match &bs.stops[lane] {
+            None => sys.to_public(&bs.block.lane(lane), dst),
+            Some(_) => dst.fill(f64::NAN),
+        }
+    }
+}
+
+/// Advances one block by `steps`, saving after every `save_every`-th step of this call
+/// (none when `save_every` is 0). `steps_before` is the engine's step count on entry.
+#[inline(always)]
+pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    bs: &mut BlockState<N, L>,
+    steps_before: u64,
+    steps: u64,
+    save_every: u64,
+    mut target: SaveTarget<'_>,
+) {
+    let mut rate = initial_rate(sys, stepper, &mut bs.block);
+    let mut done = 0u64;
+    let mut saved = 0usize;
+    while done < steps {
+        let to_save = if save_every > 0 { save_every - done % save_every } else { u64::MAX };
+        let chunk = CHECK_INTERVAL.min(steps - done).min(to_save);
+        let start = bs.clone();
+        bs.block.closest = [f64::INFINITY; L];
+        run_steps::<S, U, N, L>(sys, stepper, &mut bs.block, &mut rate, &mut bs.monitor, chunk);
+        let mut parked = false;
+        for lane in 0..bs.lanes {
+            if bs.stops[lane].is_none()
+                && sys.fault(&bs.block.lane(lane), bs.block.closest[lane]).is_some()
+            {
+                let stop =
+                    replay_lane::<S, U, N, L>(sys, stepper, &start, lane, steps_before + done, chunk);
+                if stop.is_some() {
+                    bs.stops[lane] = stop;
+                    park_lane(bs, lane);
+                    parked = true;
+                }
+            }
+        }
+        if parked {
+            // The rate is a pure function of the coordinates: the other lanes' bits stay.
+            rate = initial_rate(sys, stepper, &mut bs.block);
+        }
+        done += chunk;
+        if save_every > 0 && done % save_every == 0 {
+            save_rows(sys, bs, &mut target, saved);
+            saved += 1;
+        }
+    }
+}
+
+/// The block's public states now (stopped orbits at their last regular state).
+pub fn export_states<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+    sys: &S,
+    bs: &BlockState<N, L>,
+    out: &mut [f64],
+    dim: usize,
+) {
+    for lane in 0..bs.lanes {
+        let state = match &bs.stops[lane] {
+            None => bs.block.lane(lane),
+            Some(stop) => stop.state,
+        };
+        sys.to_public(&state, &mut out[lane * dim..(lane + 1) * dim]);
+    }
+}

@@ -1,0 +1,97 @@
+//! Structure-of-arrays blocks: `L` independent states side by side, so that every
+//! arithmetic statement of a sub-flow is a loop over lanes the compiler vectorises.
+//! Lanes never interact, and each operation is a correctly rounded IEEE operation
+//! (Rust never contracts `a * b + c` into an FMA), so a state's result does not depend on
+//! the block width, its lane, or its neighbours: batch and solo agree bit for bit.
+
+/// One value per lane.
+pub type Lanes<const L: usize> = [f64; L];
+
+/// A block of `L` states of an `N`-slot internal state vector.
+#[derive(Clone, Copy, Debug)]
+pub struct Block<const N: usize, const L: usize> {
+    /// The state, slot-major: `s[slot][lane]`.
+    pub s: [Lanes<L>; N],
+    /// Compensation terms of compensated summation (zero under plain updates).
+    pub comp: [Lanes<L>; N],
+    /// The smallest value of the system's singularity measure (r² for Kepler) met by
+    /// the force evaluations since the engine last looked; `f64::INFINITY` otherwise.
+    pub closest: Lanes<L>,
+}
+
+impl<const N: usize, const L: usize> Block<N, L> {
+    pub fn from_states(states: &[[f64; N]]) -> Self {
+        debug_assert!(!states.is_empty() && states.len() <= L);
+        let mut b = Block { s: [[0.0; L]; N], comp: [[0.0; L]; N], closest: [f64::INFINITY; L] };
+        for lane in 0..L {
+            // Padding lanes repeat the last real state, so they stay as regular as it is.
+            let src = &states[lane.min(states.len() - 1)];
+            for k in 0..N {
+                b.s[k][lane] = src[k];
+            }
+        }
+        b
+    }
+
+    #[inline(always)]
+    pub fn lane(&self, lane: usize) -> [f64; N] {
+        std::array::from_fn(|k| self.s[k][lane])
+    }
+
+    #[inline(always)]
+    pub fn lane_comp(&self, lane: usize) -> [f64; N] {
+        std::array::from_fn(|k| self.comp[k][lane])
+    }
+
+    pub fn set_lane(&mut self, lane: usize, state: &[f64; N], comp: &[f64; N]) {
+        for k in 0..N {
+            self.s[k][lane] = state[k];
+            self.comp[k][lane] = comp[k];
+        }
+    }
+}
+
+/// How a sub-flow adds an increment to a state variable.
+pub trait Update: Copy + Send + Sync + 'static {
+    fn add(x: &mut f64, comp: &mut f64, inc: f64);
+}
+
+/// `x += inc`: round-off accumulates linearly in the number of steps.
+#[derive(Clone, Copy, Debug)]
+pub struct Plain;
+
+/// Kahan's compensated sum: the low-order bits lost in `x + inc` are carried in `comp`
+/// and fed back into the next increment, so round-off random-walks (Brouwer's law).
+#[derive(Clone, Copy, Debug)]
+pub struct Compensated;
+
+impl Update for Plain {
+    #[inline(always)]
+    fn add(x: &mut f64, _comp: &mut f64, inc: f64) {
+        *x += inc;
+    }
+}
+
+impl Update for Compensated {
+    #[inline(always)]
+    fn add(x: &mut f64, comp: &mut f64, inc: f64) {
+        let y = inc + *comp;
+        let t = *x + y;
+        *comp = y - (t - *x);
+        *x = t;
+    }
+}
+
+/// `block.s[slot] += h * rate` lane by lane, through the update policy.
+#[inline(always)]
+pub fn add_scaled<U: Update, const N: usize, const L: usize>(
+    b: &mut Block<N, L>,
+    slot: usize,
+    h: f64,
+    rate: &Lanes<L>,
+) {
+    let (s, c) = (&mut b.s[slot], &mut b.comp[slot]);
+    for l in 0..L {
+        U::add(&mut s[l], &mut c[l], h * rate[l]);
+    }
+}

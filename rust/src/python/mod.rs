@@ -1,0 +1,179 @@
+//! The PyO3 layer: borrow numpy arrays, call the core with the GIL released, hand
+//! arrays back. Validation with user-facing messages happens in the Python package
+//! first; the core checks again, and its errors become Python exceptions here, in one
+//! place (`to_py_err`).
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArrayDyn};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::engine::{self, Engine};
+use crate::error::Error;
+use crate::registry::SystemSpec;
+
+fn to_py_err(e: Error) -> PyErr {
+    match e {
+        Error::InvalidArgument(m) => PyValueError::new_err(m),
+        Error::CorruptState(m) => PyValueError::new_err(m),
+    }
+}
+
+fn spec(system: &str, params: Vec<(String, f64)>) -> PyResult<SystemSpec> {
+    SystemSpec::parse(system, &params).map_err(to_py_err)
+}
+
+fn contiguous<'a, T>(r: Result<&'a [T], numpy::AsSliceError>, what: &str) -> PyResult<&'a [T]> {
+    r.map_err(|_| PyValueError::new_err(format!("{what}: expected a C-contiguous array")))
+}
+
+/// A batch under integration, as `keplerfast.Simulation` holds it.
+#[pyclass(module = "keplerfast._core", name = "Engine")]
+struct PyEngine {
+    inner: Box<dyn Engine>,
+}
+
+#[pymethods]
+impl PyEngine {
+    #[new]
+    #[pyo3(signature = (system, params, y0, dt, method, compensated, monitor))]
+    fn new(
+        py: Python<'_>,
+        system: &str,
+        params: Vec<(String, f64)>,
+        y0: PyReadonlyArray2<'_, f64>,
+        dt: f64,
+        method: &str,
+        compensated: bool,
+        monitor: bool,
+    ) -> PyResult<Self> {
+        let spec = spec(system, params)?;
+        let y = contiguous(y0.as_slice(), "y0")?;
+        if y0.shape()[1] != spec.public_dim() {
+            return Err(PyValueError::new_err(format!(
+                "y0: the last axis must have {} values, found {}",
+                spec.public_dim(),
+                y0.shape()[1]
+            )));
+        }
+        let inner = py.detach(|| spec.engine(method, dt, compensated, monitor, y)).map_err(to_py_err)?;
+        Ok(PyEngine { inner })
+    }
+
+    #[getter]
+    fn len(&self) -> usize {
+        self.inner.len()
+    }
+
+    #[getter]
+    fn dim(&self) -> usize {
+        self.inner.public_dim()
+    }
+
+    #[getter]
+    fn steps_done(&self) -> u64 {
+        self.inner.steps_done()
+    }
+
+    /// Advance by `steps`, saving after every `save_every`-th step into `out[:, row_offset:]`.
+    #[pyo3(signature = (steps, save_every, out, row_offset, threads=None))]
+    fn advance(
+        &mut self,
+        py: Python<'_>,
+        steps: u64,
+        save_every: u64,
+        mut out: PyReadwriteArrayDyn<'_, f64>,
+        row_offset: usize,
+        threads: Option<usize>,
+    ) -> PyResult<()> {
+        let shape = out.shape().to_vec();
+        if shape.len() != 3 || shape[0] != self.inner.len() || shape[2] != self.inner.public_dim() {
+            return Err(PyValueError::new_err("out: expected shape (n, rows, dim)"));
+        }
+        let rows_total = shape[1];
+        let buf = out
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
+        let inner = &mut self.inner;
+        py.detach(|| inner.advance(steps, save_every, buf, rows_total, row_offset, threads))
+            .map_err(to_py_err)
+    }
+
+    /// The current states, `(n, dim)`.
+    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let mut v = vec![0.0; self.inner.len() * self.inner.public_dim()];
+        self.inner.states(&mut v);
+        PyArray1::from_vec(py, v).reshape([self.inner.len(), self.inner.public_dim()])
+    }
+
+    /// Per orbit: `None`, or `(reason, steps completed before it stopped)`.
+    fn statuses(&self) -> Vec<Option<(&'static str, u64)>> {
+        self.inner.statuses().into_iter().map(|s| s.map(|(f, step)| (f.name(), step))).collect()
+    }
+
+    /// Per orbit running maxima `(energy, angular momentum)`, or None when unmonitored.
+    fn monitor<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        self.inner.monitor().map(|(e, h)| (PyArray1::from_vec(py, e), PyArray1::from_vec(py, h)))
+    }
+
+    fn snapshot<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.snapshot())
+    }
+
+    fn restore(&mut self, data: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let d = contiguous(data.as_slice(), "snapshot")?;
+        self.inner.restore(d).map_err(to_py_err)
+    }
+}
+
+/// Energy `(n,)` and angular momentum `(n, 3)` of `n` states.
+#[pyfunction]
+fn invariants<'py>(
+    py: Python<'py>,
+    system: &str,
+    params: Vec<(String, f64)>,
+    y: PyReadonlyArray2<'py, f64>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let spec = spec(system, params)?;
+    let n = y.shape()[0];
+    if y.shape()[1] != spec.public_dim() {
+        return Err(PyValueError::new_err(format!(
+            "y: the last axis must have {} values, found {}",
+            spec.public_dim(),
+            y.shape()[1]
+        )));
+    }
+    let ys = contiguous(y.as_slice(), "y")?;
+    let (mut e, mut h) = (vec![0.0; n], vec![0.0; 3 * n]);
+    py.detach(|| spec.invariants(ys, &mut e, &mut h));
+    Ok((PyArray1::from_vec(py, e), PyArray1::from_vec(py, h).reshape([n, 3])?))
+}
+
+/// The methods a system supports.
+#[pyfunction]
+fn methods(system: &str, params: Vec<(String, f64)>) -> PyResult<Vec<&'static str>> {
+    Ok(spec(system, params)?.methods())
+}
+
+/// The vector instruction set the kernels run with on this CPU.
+#[pyfunction]
+fn simd_level() -> &'static str {
+    match engine::simd_level() {
+        engine::SimdLevel::Baseline => "baseline",
+        engine::SimdLevel::Avx2 => "avx2",
+        engine::SimdLevel::Avx512 => "avx512",
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEngine>()?;
+    m.add_function(wrap_pyfunction!(invariants, m)?)?;
+    m.add_function(wrap_pyfunction!(methods, m)?)?;
+    m.add_function(wrap_pyfunction!(simd_level, m)?)?;
+    m.add("LANES", engine::LANES)?;
+    m.add("CHECK_INTERVAL", engine::kernel::CHECK_INTERVAL)?;
+    Ok(())
+}

@@ -1,0 +1,111 @@
+//! The Kepler problem of the relative coordinate, H = ½|v|² − GM/|r| per unit reduced
+//! mass. Drift: r += h v. Kick: v += h a(r), with a = −GM r/|r|³.
+
+use super::{non_finite, Fault, SplitHamiltonian};
+use crate::lanes::{add_scaled, Block, Lanes, Update};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kepler {
+    pub gm: f64,
+    /// An orbit whose separation falls to this radius (or to zero) stops with
+    /// `Fault::Collision`.
+    pub collision_radius: f64,
+}
+
+impl Kepler {
+    pub fn new(gm: f64) -> Self {
+        Kepler { gm, collision_radius: 0.0 }
+    }
+}
+
+impl SplitHamiltonian<6> for Kepler {
+    const PUBLIC_DIM: usize = 6;
+    const KICKED: &'static [usize] = &[3, 4, 5];
+    const HAS_ANGULAR_MOMENTUM: bool = true;
+
+    fn from_public(&self, y: &[f64]) -> [f64; 6] {
+        std::array::from_fn(|k| y[k])
+    }
+
+    fn to_public(&self, s: &[f64; 6], y: &mut [f64]) {
+        y[..6].copy_from_slice(s);
+    }
+
+    #[inline(always)]
+    fn kick_rate<const L: usize>(&self, b: &mut Block<6, L>, rate: &mut [Lanes<L>; 6]) {
+        let s = &b.s;
+        for l in 0..L {
+            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            b.closest[l] = b.closest[l].min(r2);
+            let k = -self.gm / (r2 * r2.sqrt());
+            rate[3][l] = k * s[0][l];
+            rate[4][l] = k * s[1][l];
+            rate[5][l] = k * s[2][l];
+        }
+    }
+
+    #[inline(always)]
+    fn drift<U: Update, const L: usize>(&self, b: &mut Block<6, L>, h: f64) {
+        for i in 0..3 {
+            let v = b.s[3 + i];
+            add_scaled::<U, 6, L>(b, i, h, &v);
+        }
+    }
+
+    #[inline(always)]
+    fn derivative<const L: usize>(&self, s: &[Lanes<L>; 6], ds: &mut [Lanes<L>; 6]) {
+        for l in 0..L {
+            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let k = -self.gm / (r2 * r2.sqrt());
+            for i in 0..3 {
+                ds[i][l] = s[3 + i][l];
+                ds[3 + i][l] = k * s[i][l];
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn energy<const L: usize>(&self, s: &[Lanes<L>; 6]) -> Lanes<L> {
+        std::array::from_fn(|l| {
+            let r = (s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l]).sqrt();
+            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
+            0.5 * v2 - self.gm / r
+        })
+    }
+
+    #[inline(always)]
+    fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 6]) -> [Lanes<L>; 3] {
+        cross(s, 0, 3)
+    }
+
+    fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {
+        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
+        let rc2 = self.collision_radius * self.collision_radius;
+        // A collision first: at r = 0 the force is 0/0 and the state turns NaN too.
+        if r2 <= rc2 || closest <= rc2 {
+            Some(Fault::Collision)
+        } else if non_finite(s) {
+            Some(Fault::NonFinite)
+        } else {
+            None
+        }
+    }
+}
+
+/// (s[q..q+3] × s[p..p+3]) per lane.
+#[inline(always)]
+pub(crate) fn cross<const N: usize, const L: usize>(
+    s: &[Lanes<L>; N],
+    q: usize,
+    p: usize,
+) -> [Lanes<L>; 3] {
+    let mut h = [[0.0; L]; 3];
+    for l in 0..L {
+        let (x, y, z) = (s[q][l], s[q + 1][l], s[q + 2][l]);
+        let (vx, vy, vz) = (s[p][l], s[p + 1][l], s[p + 2][l]);
+        h[0][l] = y * vz - z * vy;
+        h[1][l] = z * vx - x * vz;
+        h[2][l] = x * vy - y * vx;
+    }
+    h
+}

@@ -1,0 +1,70 @@
+//! The seed's systems, each written as a Hamiltonian H = T + V split into two sub-flows
+//! that are solved exactly: the *drift* (flow of T) and the *kick* (flow of V). A kick
+//! changes only the slots in `KICKED`, at a rate that depends only on the other slots,
+//! so its exact flow is `s += h * rate` and the rate can be cached between the kick at
+//! the end of one stage and the kick at the start of the next.
+
+pub mod kepler;
+
+use crate::lanes::{Block, Lanes, Update};
+
+pub use kepler::Kepler;
+
+/// Why an orbit stopped before the requested number of steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// The separation reached the system's collision radius (or zero).
+    Collision,
+    /// A state variable became NaN or infinite (overflow).
+    NonFinite,
+}
+
+impl Fault {
+    pub fn name(self) -> &'static str {
+        match self {
+            Fault::Collision => "collision",
+            Fault::NonFinite => "non-finite",
+        }
+    }
+}
+
+/// A system in the form the engine integrates. `N` is the internal state size, which may
+/// differ from the public one (a spherical pendulum integrates on its sphere in Cartesian
+/// coordinates; per-orbit constants ride along as slots no sub-flow changes).
+pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
+    /// Size of the public state (`dim` in the Python API).
+    const PUBLIC_DIM: usize;
+    /// The slots a kick changes.
+    const KICKED: &'static [usize];
+    /// Whether the system has an angular momentum to monitor.
+    const HAS_ANGULAR_MOMENTUM: bool;
+
+    /// Internal state from a public one. The public state has been checked to be finite.
+    fn from_public(&self, y: &[f64]) -> [f64; N];
+    /// Public state from an internal one.
+    fn to_public(&self, s: &[f64; N], y: &mut [f64]);
+
+    /// Rate of the kick at the current coordinates, in the `KICKED` slots of `rate`.
+    /// It may lower `b.closest` to record how near the state came to a singularity.
+    fn kick_rate<const L: usize>(&self, b: &mut Block<N, L>, rate: &mut [Lanes<L>; N]);
+    /// Exact flow of the kinetic part over a time `h` (any sign).
+    fn drift<U: Update, const L: usize>(&self, b: &mut Block<N, L>, h: f64);
+    /// The full vector field ds/dt, for the non-symplectic baseline.
+    fn derivative<const L: usize>(&self, s: &[Lanes<L>; N], ds: &mut [Lanes<L>; N]);
+
+    /// The conserved energy, per lane.
+    fn energy<const L: usize>(&self, s: &[Lanes<L>; N]) -> Lanes<L>;
+    /// The conserved angular momentum vector (zero where the system has none; a
+    /// conserved scalar component sits in z).
+    fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; N]) -> [Lanes<L>; 3];
+
+    /// Why this (finite) state cannot be integrated further, if it cannot; `closest` is
+    /// the smallest singularity measure the kicks met since the last check.
+    fn fault(&self, s: &[f64; N], closest: f64) -> Option<Fault>;
+}
+
+/// A state is non-finite when any slot is NaN or infinite.
+#[inline]
+pub fn non_finite<const N: usize>(s: &[f64; N]) -> bool {
+    s.iter().any(|v| !v.is_finite())
+}
