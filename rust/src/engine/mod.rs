@@ -19,7 +19,7 @@ use crate::systems::{Fault, SplitHamiltonian};
 use kernel::{export_states, BlockState, Monitor, SaveTarget, Stepper, Stop};
 
 /// Block width of a batch: a multiple of every x86-64 vector width in f64.
-pub const LANES: usize = 8;
+pub const LANES: usize = 32;
 
 /// How a run integrates, fixed when the engine is built.
 #[derive(Clone, Debug)]

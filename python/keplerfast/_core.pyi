@@ -1,0 +1,47 @@
+"""Type stubs of the Rust extension (private: use the `keplerfast` package)."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+LANES: int
+CHECK_INTERVAL: int
+
+class Engine:
+    def __init__(
+        self,
+        system: str,
+        params: list[tuple[str, float]],
+        y0: NDArray[np.float64],
+        dt: float,
+        method: str,
+        compensated: bool,
+        monitor: bool,
+    ) -> None: ...
+    @property
+    def len(self) -> int: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def steps_done(self) -> int: ...
+    def advance(
+        self,
+        steps: int,
+        save_every: int,
+        out: NDArray[np.float64],
+        row_offset: int,
+        threads: int | None = None,
+    ) -> None: ...
+    def states(self) -> NDArray[np.float64]: ...
+    def statuses(self) -> list[tuple[str, int] | None]: ...
+    def monitor(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None: ...
+    def snapshot(self) -> NDArray[np.float64]: ...
+    def restore(self, data: NDArray[np.float64]) -> None: ...
+
+def invariants(
+    system: str, params: list[tuple[str, float]], y: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+def methods(system: str, params: list[tuple[str, float]]) -> list[str]: ...
+def simd_level() -> str: ...
+def propagate_kepler(
+    gm: float, y0: NDArray[np.float64], t: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], int]: ...
