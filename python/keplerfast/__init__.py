@@ -12,6 +12,8 @@ from importlib.metadata import PackageNotFoundError, version
 
 from . import _core
 from .analytic import Elements, elements, kepler_period, orbit_radius, areal_velocity, propagate_kepler
+from .analytic import state_from_elements
+from .checkpoint import CheckpointError, resume
 from .simulation import Simulation, Trajectory, integrate
 from .systems import Kepler, System
 
@@ -22,7 +24,19 @@ except PackageNotFoundError:  # running from a source tree
 
 simd_level = _core.simd_level
 
+#: Submodules with optional dependencies, imported on first use (`kf.plot.orbit(...)`).
+_LAZY_SUBMODULES = ("cli", "dask", "demo", "plot")
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY_SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 __all__ = [
+    "CheckpointError",
     "Elements",
     "Kepler",
     "Simulation",
@@ -34,5 +48,7 @@ __all__ = [
     "kepler_period",
     "orbit_radius",
     "propagate_kepler",
+    "resume",
     "simd_level",
+    "state_from_elements",
 ]

@@ -1,14 +1,20 @@
 """Type stubs of the Rust extension (private: use the `keplerfast` package)."""
 
+from typing import final
+
 import numpy as np
 from numpy.typing import NDArray
+
+# Every name the extension defines; stubtest checks this list against the binary.
+__all__ = ["Engine", "invariants", "methods", "propagate_kepler", "simd_level", "LANES", "CHECK_INTERVAL"]
 
 LANES: int
 CHECK_INTERVAL: int
 
+@final
 class Engine:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         system: str,
         params: list[tuple[str, float]],
         y0: NDArray[np.float64],
@@ -16,7 +22,7 @@ class Engine:
         method: str,
         compensated: bool,
         monitor: bool,
-    ) -> None: ...
+    ) -> Engine: ...
     @property
     def len(self) -> int: ...
     @property

@@ -128,3 +128,62 @@ def propagate_kepler(gm: float, y0: ArrayLike, t: ArrayLike) -> FloatArray:
         raise ValueError(f"y0: the Kepler solver did not converge for {failed} of the states (r = 0?)")
     out = out.reshape(batch + (tt.size, 6))
     return out[..., 0, :] if times.ndim == 0 else out
+
+
+def state_from_elements(
+    gm: float,
+    a: ArrayLike,
+    e: ArrayLike,
+    inclination: ArrayLike = 0.0,
+    raan: ArrayLike = 0.0,
+    arg_peri: ArrayLike = 0.0,
+    true_anomaly: ArrayLike = 0.0,
+) -> FloatArray:
+    """Kepler states `(..., 6)` from orbital elements (the inverse of `elements`),
+    broadcast over the elements' shapes; angles in radians.
+
+    Bound orbits have 0 ≤ e < 1 and a > 0, unbound ones e > 1 and a < 0 (a parabola,
+    e = 1, has no finite a). On a hyperbola the true anomaly must lie between the
+    asymptotes, 1 + e cos ν > 0.
+    """
+    gm = check.positive("gm", gm)
+    named = {
+        "a": a,
+        "e": e,
+        "inclination": inclination,
+        "raan": raan,
+        "arg_peri": arg_peri,
+        "true_anomaly": true_anomaly,
+    }
+    values = {}
+    for name, value in named.items():
+        arr = check.float_array(name, value)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: every value must be finite")
+        values[name] = arr
+    a, e, inc, raan, argp, nu = np.broadcast_arrays(*values.values())
+    if np.any(e < 0.0):
+        raise ValueError(f"e: the eccentricity must be >= 0, got {e[e < 0.0].flat[0]}")
+    ell = a * (1.0 - e * e)
+    if np.any(ell <= 0.0):
+        raise ValueError(
+            "a, e: need a > 0 for e < 1 and a < 0 for e > 1 (the semi-latus rectum a(1 - e²) "
+            "must be positive; e = 1 has no finite a)"
+        )
+    denominator = 1.0 + e * np.cos(nu)
+    if np.any(denominator <= 0.0):
+        raise ValueError("true_anomaly: outside the hyperbola's asymptotes (1 + e cos(true_anomaly) <= 0)")
+    r = ell / denominator
+    speed = np.sqrt(gm / ell)
+    # Perifocal frame (pericentre along x, h along z), rotated by Rz(raan) Rx(i) Rz(argp).
+    plane = np.stack(
+        [r * np.cos(nu), r * np.sin(nu), -speed * np.sin(nu), speed * (e + np.cos(nu))], axis=-1
+    )
+    co, so = np.cos(raan), np.sin(raan)
+    ci, si = np.cos(inc), np.sin(inc)
+    cw, sw = np.cos(argp), np.sin(argp)
+    p_hat = np.stack([co * cw - so * sw * ci, so * cw + co * sw * ci, sw * si], axis=-1)
+    q_hat = np.stack([-co * sw - so * cw * ci, -so * sw + co * cw * ci, cw * si], axis=-1)
+    position = plane[..., 0:1] * p_hat + plane[..., 1:2] * q_hat
+    velocity = plane[..., 2:3] * p_hat + plane[..., 3:4] * q_hat
+    return np.concatenate([position, velocity], axis=-1)

@@ -3,8 +3,9 @@ saving as it goes). Both run the Rust engine; nothing here loops over orbits or 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -12,6 +13,9 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from . import _validation as check
 from .systems import System
+
+if TYPE_CHECKING:
+    from .checkpoint import RunCheckpoint
 
 FloatArray = NDArray[np.float64]
 
@@ -67,10 +71,12 @@ class Simulation:
         self.batch_shape: tuple[int, ...] = y.shape[:-1]
         self.compensated = bool(compensated)
         self.monitor = bool(monitor)
+        # Kept for checkpoints: the engine is rebuilt from these before its state is restored.
+        self._y0 = y.reshape(-1, self.system.dim)
         self._engine = _core.Engine(
             self.system._core_system,
             self.system._params(),
-            y.reshape(-1, self.system.dim),
+            self._y0,
             self.dt,
             self.method,
             self.compensated,
@@ -126,6 +132,21 @@ class Simulation:
 
     def _advance_saving(self, steps: int, save_every: int, out: FloatArray, row: int, threads: int | None) -> None:
         self._engine.advance(steps, save_every, out, row, threads)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Writes a checkpoint to `path` atomically (see `keplerfast.checkpoint`)."""
+        from .checkpoint import save_simulation
+
+        save_simulation(self, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "Simulation":
+        """The Simulation checkpointed at `path`; stepping it on gives bit for bit what
+        the saved one would have. Raises CheckpointError (a ValueError) for a truncated,
+        corrupted, foreign or other-version file."""
+        from .checkpoint import load_simulation
+
+        return load_simulation(path)
 
     def __repr__(self) -> str:
         return (
@@ -190,11 +211,17 @@ def integrate(
     threads: int | None = None,
     compensated: bool = True,
     max_output_bytes: int | None = None,
+    checkpoint: str | os.PathLike[str] | None = None,
+    checkpoint_every: int | None = None,
 ) -> Trajectory:
     """Integrate `y0` `(dim,)` or `(..., dim)` for `steps` steps of `dt` (see API.md).
 
     Keeps the states after steps 0, k, 2k, … and the final one for `save_every=k`; the
     initial and final states for None. A batch runs in parallel with the GIL released.
+
+    `checkpoint=path, checkpoint_every=k` writes a checkpoint (see `keplerfast.checkpoint`)
+    at the start, every k steps and on Ctrl-C; `kf.resume(path)` finishes the run after a
+    crash. Each checkpoint holds the states saved so far.
     """
     sim = Simulation(system, y0, dt, method, compensated=compensated, monitor=monitor)
     steps = check.count("steps", steps)
@@ -210,9 +237,42 @@ def integrate(
             f"but the limit is {limit:,} bytes (max_output_bytes); save fewer states with a larger "
             f"save_every (or None), or integrate fewer orbits per call"
         )
+    writer = _checkpoint_writer(checkpoint, checkpoint_every, steps, k, threads)
     out = np.empty((sim.n, rows, dim))
     out[:, 0] = sim.state.reshape(-1, dim)
-    interrupted = _drive(sim, steps, k, out, threads, progress)
+    if writer is not None:
+        # At once, so a bad path fails before any work and an early crash is resumable.
+        writer.write(sim, out)
+    return _run(sim, steps, k, out, threads, progress, writer)
+
+
+def _checkpoint_writer(
+    checkpoint: Any, checkpoint_every: Any, steps: int, k: int | None, threads: int | None
+) -> "RunCheckpoint | None":
+    if checkpoint is None:
+        if checkpoint_every is not None:
+            raise ValueError("checkpoint_every: given without checkpoint=path")
+        return None
+    if checkpoint_every is None:
+        raise ValueError("checkpoint_every: required with checkpoint=path (an integer >= 1)")
+    from .checkpoint import RunCheckpoint
+
+    return RunCheckpoint(checkpoint, checkpoint_every, {"steps": steps, "save_every": k, "threads": threads})
+
+
+def _run(
+    sim: Simulation,
+    steps: int,
+    k: int | None,
+    out: FloatArray,
+    threads: int | None,
+    progress: bool,
+    checkpoint: "RunCheckpoint | None" = None,
+) -> Trajectory:
+    """Drives `sim` (fresh, or resumed from a checkpoint) to `steps`, filling `out`,
+    and returns the Trajectory."""
+    dim = sim.system.dim
+    interrupted = _drive(sim, steps, k, out, threads, progress, checkpoint)
     done = sim.steps_done
     final = sim.state
     if k is None:
@@ -227,7 +287,7 @@ def integrate(
         out = out[:, : len(step_index)]
     if done > 0:
         # The last row came from `state`; an orbit that stopped has no state at that time.
-        out[np.atleast_1d(sim.stop_step) < done, -1] = np.nan
+        out[np.asarray(sim.stop_step).reshape(-1) < done, -1] = np.nan
     monitored = sim.monitored()
     return Trajectory(
         system=sim.system,
@@ -252,25 +312,29 @@ def _drive(
     out: FloatArray,
     threads: int | None,
     progress: bool,
+    checkpoint: "RunCheckpoint | None" = None,
 ) -> bool:
-    """Run the engine to `steps`, in chunks when a progress bar needs them; returns
-    whether Ctrl-C cut the run short (the states saved so far are kept)."""
+    """Run the engine from its step count to `steps`, in chunks when a progress bar,
+    Ctrl-C or checkpoints need them; returns whether Ctrl-C cut the run short (the
+    states saved so far are kept, and checkpointed when checkpointing)."""
     unit = 1 if k is None else k
     chunk = max(steps // 100, _MIN_CHUNK_WORK // sim.n + 1)
     chunk = max(unit, chunk - chunk % unit)
-    bar = _progress_bar(steps) if progress else None
-    row = 1
-    done = 0
+    bar = _progress_bar(steps, sim.steps_done) if progress else None
     try:
-        while done < steps:
-            n = min(chunk, steps - done)
-            sim._advance_saving(n, 0 if k is None else k, out, row, threads)
-            if k is not None:
-                row += n // k
-            done += n
+        while sim.steps_done < steps:
+            done = sim.steps_done
+            end = min(done + chunk, steps)
+            if checkpoint is not None:
+                end = min(end, done - done % checkpoint.every + checkpoint.every)
+            _advance_to(sim, end, k, out, threads)
             if bar is not None:
-                bar(n)
+                bar(end - done)
+            if checkpoint is not None and end % checkpoint.every == 0:
+                checkpoint.write(sim, out)
     except KeyboardInterrupt:
+        if checkpoint is not None:
+            checkpoint.write(sim, out)
         return True
     finally:
         if bar is not None:
@@ -278,12 +342,27 @@ def _drive(
     return False
 
 
-def _progress_bar(total: int) -> Callable[[int | None], None]:
+def _advance_to(sim: Simulation, end: int, k: int | None, out: FloatArray, threads: int | None) -> None:
+    """Advance to step `end`, saving the state after each multiple of k into row
+    step // k. The engine counts save_every from the start of each call, so a call
+    that starts between two saves (after a checkpoint or a resume) first runs alone
+    up to the next one."""
+    done = sim.steps_done
+    if k is not None and done % k:
+        head = min(k - done % k, end - done)
+        reaches_save = (done + head) % k == 0
+        sim._advance_saving(head, head if reaches_save else 0, out, (done + head) // k, threads)
+        done += head
+    if end > done:
+        sim._advance_saving(end - done, 0 if k is None else k, out, 0 if k is None else done // k + 1, threads)
+
+
+def _progress_bar(total: int, initial: int = 0) -> Callable[[int | None], None]:
     try:
         from tqdm.auto import tqdm
     except ImportError:
         raise ImportError("progress=True needs tqdm: pip install keplerfast[progress]") from None
-    bar = tqdm(total=total, unit="step", unit_scale=True, smoothing=0.1)
+    bar = tqdm(total=total, initial=initial, unit="step", unit_scale=True, smoothing=0.1)
 
     def update(n: int | None) -> None:
         if n is None:

@@ -89,3 +89,163 @@ class Kepler(System):
     def conserved_momentum(self, y: ArrayLike) -> FloatArray:
         return self.angular_momentum(y)
 
+
+def _states_of(name: str, y: ArrayLike, dim: int) -> FloatArray:
+    """States `(..., dim)` as float64; NaN rows (orbits that stopped) pass through."""
+    arr = check.float_array(name, y)
+    if arr.ndim == 0 or arr.shape[-1] != dim:
+        raise ValueError(f"{name}: expected shape (..., {dim}), got {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class SimplePendulum(System):
+    """A bob of mass m on a rigid rod of length l swinging in a plane:
+    L = ½ m l² θ̇² + m g l cos θ, θ from the downward vertical. State `[theta, theta_dot]`.
+    `g` may be zero (a free rotor) or negative (gravity pointing up)."""
+
+    length: float = 1.0
+    g: float = 9.81
+    mass: float = 1.0
+
+    name: ClassVar[str] = "SimplePendulum"
+    dim: ClassVar[int] = 2
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "length", check.positive("length", self.length))
+        object.__setattr__(self, "g", check.finite("g", self.g))
+        object.__setattr__(self, "mass", check.positive("mass", self.mass))
+
+
+@dataclass(frozen=True)
+class SphericalPendulum(System):
+    """A bob on a rod of length l free to move on its sphere:
+    L = ½ m l² (θ̇² + φ̇² sin²θ) + m g l cos θ, θ from the downward vertical
+    (z = −l cos θ). State `[theta, phi, theta_dot, phi_dot]`; φ is continuous (it
+    accumulates over revolutions) and jumps by π where the bob passes the pole.
+
+    The engine integrates on the sphere in Cartesian coordinates, so planar swings
+    through the bottom and near-polar motion are regular."""
+
+    length: float = 1.0
+    g: float = 9.81
+    mass: float = 1.0
+
+    name: ClassVar[str] = "SphericalPendulum"
+    dim: ClassVar[int] = 4
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "length", check.positive("length", self.length))
+        object.__setattr__(self, "g", check.finite("g", self.g))
+        object.__setattr__(self, "mass", check.positive("mass", self.mass))
+
+    def p_phi(self, y: ArrayLike) -> FloatArray:
+        """p_φ = m l² φ̇ sin²θ, the z angular momentum, shape `(...)`."""
+        return self._invariants(y)[1][..., 2]
+
+    def effective_potential(self, theta: ArrayLike, p_phi: ArrayLike) -> FloatArray:
+        """V_eff(θ) = p_φ²/(2 m l² sin²θ) − m g l cos θ (inf at the poles when p_φ ≠ 0)."""
+        th = check.float_array("theta", theta)
+        p = check.float_array("p_phi", p_phi)
+        m, l = self.mass, self.length
+        with np.errstate(divide="ignore", invalid="ignore"):
+            centrifugal = np.where(p == 0.0, 0.0, p**2 / (2.0 * m * l**2 * np.sin(th) ** 2))
+        return centrifugal - m * self.g * l * np.cos(th)
+
+    def conserved_momentum(self, y: ArrayLike) -> FloatArray:
+        return self.p_phi(y)[..., None]
+
+
+@dataclass(frozen=True)
+class RadialKepler(System):
+    """The Kepler problem in its orbital plane, in polar coordinates, per unit reduced
+    mass: L = ½ (ṙ² + r² φ̇²) + GM/r. State `[r, phi, r_dot, phi_dot]`; h = r² φ̇ is
+    conserved. `c` adds the relativistic term −GM h²/(c² r³) to the effective potential."""
+
+    gm: float = 1.0
+    c: float | None = None
+
+    name: ClassVar[str] = "RadialKepler"
+    dim: ClassVar[int] = 4
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gm", check.positive("gm", self.gm))
+        if self.c is not None:
+            object.__setattr__(self, "c", check.positive("c", self.c))
+
+    def angular_momentum(self, y: ArrayLike) -> FloatArray:
+        """h = r² φ̇, shape `(...)`."""
+        return self._invariants(y)[1][..., 2]
+
+    def effective_potential(self, r: ArrayLike, h: ArrayLike) -> FloatArray:
+        """V_eff(r) = h²/(2r²) − GM/r − GM h²/(c² r³) (the last term only with `c`)."""
+        rr = check.float_array("r", r)
+        h2 = check.float_array("h", h) ** 2
+        inv_c2 = 0.0 if self.c is None else 1.0 / self.c**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return h2 / (2.0 * rr**2) - self.gm / rr - self.gm * h2 * inv_c2 / rr**3
+
+    def conserved_momentum(self, y: ArrayLike) -> FloatArray:
+        return self.angular_momentum(y)[..., None]
+
+
+@dataclass(frozen=True)
+class TwoBody(System):
+    """Two point masses under their mutual gravity, in an inertial frame:
+    L = ½ m1 |ṙ1|² + ½ m2 |ṙ2|² + G m1 m2 / |r1 − r2|.
+    State `[x1, y1, z1, x2, y2, z2, vx1, vy1, vz1, vx2, vy2, vz2]`."""
+
+    m1: float
+    m2: float
+    G: float = 1.0
+
+    name: ClassVar[str] = "TwoBody"
+    dim: ClassVar[int] = 12
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "m1", check.positive("m1", self.m1))
+        object.__setattr__(self, "m2", check.positive("m2", self.m2))
+        object.__setattr__(self, "G", check.positive("G", self.G))
+
+    @property
+    def total_mass(self) -> float:
+        """M = m1 + m2."""
+        return self.m1 + self.m2
+
+    @property
+    def reduced_mass(self) -> float:
+        """μ = m1 m2 / M."""
+        return self.m1 * self.m2 / self.total_mass
+
+    def reduced(self) -> Kepler:
+        """The equivalent one-body problem of r = r1 − r2: Kepler(gm = G M)."""
+        return Kepler(gm=self.G * self.total_mass)
+
+    def momentum(self, y: ArrayLike) -> FloatArray:
+        """The total momentum m1 v1 + m2 v2, shape `(..., 3)`."""
+        s = _states_of("y", y, self.dim)
+        return self.m1 * s[..., 6:9] + self.m2 * s[..., 9:12]
+
+    def angular_momentum(self, y: ArrayLike) -> FloatArray:
+        """The total angular momentum m1 r1 × v1 + m2 r2 × v2, shape `(..., 3)`."""
+        return self._invariants(y)[1]
+
+    def conserved_momentum(self, y: ArrayLike) -> FloatArray:
+        return self.angular_momentum(y)
+
+    def to_relative(self, y: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(R, V, r, v): centre of mass, its velocity, and r = r1 − r2, v = v1 − v2,
+        each `(..., 3)`."""
+        s = _states_of("y", y, self.dim)
+        M = self.total_mass
+        R = (self.m1 * s[..., 0:3] + self.m2 * s[..., 3:6]) / M
+        V = (self.m1 * s[..., 6:9] + self.m2 * s[..., 9:12]) / M
+        return R, V, s[..., 0:3] - s[..., 3:6], s[..., 6:9] - s[..., 9:12]
+
+    def from_relative(self, R: ArrayLike, V: ArrayLike, r: ArrayLike, v: ArrayLike) -> FloatArray:
+        """States `(..., 12)` from centre of mass and relative coordinates (each
+        `(..., 3)`, broadcast together): r1 = R + (m2/M) r, r2 = R − (m1/M) r."""
+        parts = [_states_of(name, a, 3) for name, a in (("R", R), ("V", V), ("r", r), ("v", v))]
+        R_, V_, r_, v_ = np.broadcast_arrays(*parts)
+        f1, f2 = self.m2 / self.total_mass, self.m1 / self.total_mass
+        return np.concatenate([R_ + f1 * r_, R_ - f2 * r_, V_ + f1 * v_, V_ - f2 * v_], axis=-1)

@@ -22,7 +22,11 @@ pub struct Block<const N: usize, const L: usize> {
 impl<const N: usize, const L: usize> Block<N, L> {
     pub fn from_states(states: &[[f64; N]]) -> Self {
         debug_assert!(!states.is_empty() && states.len() <= L);
-        let mut b = Block { s: [[0.0; L]; N], comp: [[0.0; L]; N], closest: [f64::INFINITY; L] };
+        let mut b = Block {
+            s: [[0.0; L]; N],
+            comp: [[0.0; L]; N],
+            closest: [f64::INFINITY; L],
+        };
         for lane in 0..L {
             // Padding lanes repeat the last real state, so they stay as regular as it is.
             let src = &states[lane.min(states.len() - 1)];

@@ -3,7 +3,7 @@
 //! batch engine that advances many independent states in SIMD-friendly blocks on a
 //! thread pool. Nothing here depends on Python; `python` is the thin PyO3 layer.
 
-// TEMP pub mod analytic;
+pub mod analytic;
 pub mod engine;
 pub mod error;
 pub mod integrators;

@@ -5,7 +5,10 @@ use crate::engine::{build, Engine, Settings};
 use crate::error::{invalid, Error};
 use crate::integrators::{self, Scheme};
 use crate::lanes::Block;
-use crate::systems::{Kepler, SplitHamiltonian};
+use crate::systems::{
+    Kepler, KeplerRelativistic, RadialKepler, SimplePendulum, SphericalPendulum, SplitHamiltonian,
+    TwoBody,
+};
 
 /// Named parameters, as the Python layer passes them.
 pub type Params = [(String, f64)];
@@ -23,7 +26,9 @@ fn positive(params: &Params, name: &str) -> Result<f64, Error> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(invalid(format!("{name}: must be finite and positive, got {v}")))
+        Err(invalid(format!(
+            "{name}: must be finite and positive, got {v}"
+        )))
     }
 }
 
@@ -32,13 +37,38 @@ fn non_negative(params: &Params, name: &str) -> Result<f64, Error> {
     if v.is_finite() && v >= 0.0 {
         Ok(v)
     } else {
-        Err(invalid(format!("{name}: must be finite and non-negative, got {v}")))
+        Err(invalid(format!(
+            "{name}: must be finite and non-negative, got {v}"
+        )))
+    }
+}
+
+fn finite(params: &Params, name: &str) -> Result<f64, Error> {
+    let v = param(params, name)?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(invalid(format!("{name}: must be finite, got {v}")))
+    }
+}
+
+/// A parameter that may be absent (the Python layer leaves out a `None`), positive if given.
+fn optional_positive(params: &Params, name: &str) -> Result<Option<f64>, Error> {
+    if params.iter().any(|(k, _)| k == name) {
+        positive(params, name).map(Some)
+    } else {
+        Ok(None)
     }
 }
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum SystemSpec {
     Kepler(Kepler),
+    KeplerRelativistic(KeplerRelativistic),
+    SimplePendulum(SimplePendulum),
+    SphericalPendulum(SphericalPendulum),
+    RadialKepler(RadialKepler),
+    TwoBody(TwoBody),
 }
 
 impl SystemSpec {
@@ -48,6 +78,30 @@ impl SystemSpec {
                 gm: positive(params, "gm")?,
                 collision_radius: non_negative(params, "collision_radius")?,
             })),
+            "KeplerRelativistic" => Ok(SystemSpec::KeplerRelativistic(KeplerRelativistic {
+                gm: positive(params, "gm")?,
+                c: positive(params, "c")?,
+                collision_radius: non_negative(params, "collision_radius")?,
+            })),
+            "SimplePendulum" => Ok(SystemSpec::SimplePendulum(SimplePendulum::new(
+                positive(params, "length")?,
+                finite(params, "g")?,
+                positive(params, "mass")?,
+            ))),
+            "SphericalPendulum" => Ok(SystemSpec::SphericalPendulum(SphericalPendulum::new(
+                positive(params, "length")?,
+                finite(params, "g")?,
+                positive(params, "mass")?,
+            ))),
+            "RadialKepler" => Ok(SystemSpec::RadialKepler(RadialKepler::new(
+                positive(params, "gm")?,
+                optional_positive(params, "c")?,
+            ))),
+            "TwoBody" => Ok(SystemSpec::TwoBody(TwoBody::new(
+                positive(params, "m1")?,
+                positive(params, "m2")?,
+                positive(params, "G")?,
+            ))),
             _ => Err(invalid(format!("system: unknown system {name:?}"))),
         }
     }
@@ -55,6 +109,15 @@ impl SystemSpec {
     pub fn public_dim(&self) -> usize {
         match self {
             SystemSpec::Kepler(_) => <Kepler as SplitHamiltonian<6>>::PUBLIC_DIM,
+            SystemSpec::KeplerRelativistic(_) => {
+                <KeplerRelativistic as SplitHamiltonian<7>>::PUBLIC_DIM
+            }
+            SystemSpec::SimplePendulum(_) => <SimplePendulum as SplitHamiltonian<2>>::PUBLIC_DIM,
+            SystemSpec::SphericalPendulum(_) => {
+                <SphericalPendulum as SplitHamiltonian<7>>::PUBLIC_DIM
+            }
+            SystemSpec::RadialKepler(_) => <RadialKepler as SplitHamiltonian<4>>::PUBLIC_DIM,
+            SystemSpec::TwoBody(_) => <TwoBody as SplitHamiltonian<12>>::PUBLIC_DIM,
         }
     }
 
@@ -80,9 +143,19 @@ impl SystemSpec {
         monitor: bool,
         y: &[f64],
     ) -> Result<Box<dyn Engine>, Error> {
-        let settings = Settings { scheme: self.scheme(method)?, dt, compensated, monitor };
+        let settings = Settings {
+            scheme: self.scheme(method)?,
+            dt,
+            compensated,
+            monitor,
+        };
         match self {
             SystemSpec::Kepler(k) => build(*k, settings, y),
+            SystemSpec::KeplerRelativistic(k) => build(*k, settings, y),
+            SystemSpec::SimplePendulum(p) => build(*p, settings, y),
+            SystemSpec::SphericalPendulum(p) => build(*p, settings, y),
+            SystemSpec::RadialKepler(k) => build(*k, settings, y),
+            SystemSpec::TwoBody(t) => build(*t, settings, y),
         }
     }
 
@@ -90,6 +163,11 @@ impl SystemSpec {
     pub fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
         match self {
             SystemSpec::Kepler(k) => invariants_of(k, y, energy, h),
+            SystemSpec::KeplerRelativistic(k) => invariants_of(k, y, energy, h),
+            SystemSpec::SimplePendulum(p) => invariants_of(p, y, energy, h),
+            SystemSpec::SphericalPendulum(p) => invariants_of(p, y, energy, h),
+            SystemSpec::RadialKepler(k) => invariants_of(k, y, energy, h),
+            SystemSpec::TwoBody(t) => invariants_of(t, y, energy, h),
         }
     }
 }

@@ -87,9 +87,6 @@ impl std::error::Error for SolverError {}
 const MAX_ITER: u32 = 160;
 /// After this many evaluations, only bisection is used.
 const LAGUERRE_ITER: u32 = 30;
-/// A Laguerre step `|ds| <= STEP_TOL |s|` ends the iteration; the step just
-/// taken makes the error `O(ds^3)`, i.e. round-off.
-const STEP_TOL: f64 = 1e-8;
 /// Series / closed-form switch for the Stumpff functions (|beta s^2|).
 const Z_SERIES: f64 = 2.5;
 /// Mean-anomaly travel below which the short-arc starter is used: the
@@ -123,7 +120,8 @@ fn norm3(a: [f64; 3]) -> f64 {
 }
 
 /// `c2(z) = (1 - cos sqrt z) / z` and `c3(z) = (sqrt z - sin sqrt z) / z^(3/2)`
-/// by their Taylor series; accurate to an ulp or two for `|z| <= 2.5`.
+/// by their Taylor series (Estrin's scheme, 12 terms); accurate to an ulp or
+/// two for `|z| <= 2.5`.
 #[inline]
 fn stumpff_c2_c3_series(z: f64) -> (f64, f64) {
     // 1/(2k+2)! and 1/(2k+3)!, k = 0..11
@@ -155,16 +153,17 @@ fn stumpff_c2_c3_series(z: f64) -> (f64, f64) {
         1.0 / 2.585201673888498e22,
         1.0 / 1.5511210043330986e25,
     ];
-    let y = -z;
-    let mut c2 = C2[11];
-    let mut c3 = C3[11];
-    let mut k = 11;
-    while k > 0 {
-        k -= 1;
-        c2 = c2 * y + C2[k];
-        c3 = c3 * y + C3[k];
+    #[inline(always)]
+    fn estrin(c: &[f64; 12], y: f64, y2: f64, y4: f64) -> f64 {
+        let p0 = (c[0] + c[1] * y) + y2 * (c[2] + c[3] * y);
+        let p1 = (c[4] + c[5] * y) + y2 * (c[6] + c[7] * y);
+        let p2 = (c[8] + c[9] * y) + y2 * (c[10] + c[11] * y);
+        p0 + y4 * (p1 + y4 * p2)
     }
-    (c2, c3)
+    let y = -z;
+    let y2 = y * y;
+    let y4 = y2 * y2;
+    (estrin(&C2, y, y2, y4), estrin(&C3, y, y2, y4))
 }
 
 /// `[G0, G1, G2, G3](s)` for energy parameter `beta`, with
@@ -194,6 +193,24 @@ fn g_functions(beta: f64, sb: f64, ib: f64, s: f64) -> [f64; 4] {
     }
 }
 
+/// `G(s + d)` from `G(s)` by the 4th-order Taylor expansion
+/// (`G_k' = G_{k-1}`, `G_0' = -beta G_1`); remainder `O(d^5)`.
+#[inline]
+fn g_shift(g: [f64; 4], beta: f64, d: f64) -> [f64; 4] {
+    let d2 = 0.5 * d * d;
+    let d3 = d2 * d * (1.0 / 3.0);
+    let d4 = d3 * d * 0.25;
+    let a = d * g[1] + d2 * g[0];
+    let b = d3 * g[1] + d4 * g[0];
+    let c = d2 * g[1] + d3 * g[0] - beta * d4 * g[1];
+    [
+        g[0] - beta * (a - beta * b),
+        g[1] + (d * g[0] - beta * c),
+        g[2] + (a - beta * b),
+        g[3] + (d * g[2] + c),
+    ]
+}
+
 /// Root of the monotone cubic `(c/6) s^3 + (eta/2) s^2 + r0 s = tau`
 /// (Cardano), used as a starter; `c >= gm` makes it monotone.
 #[inline]
@@ -209,26 +226,58 @@ fn cubic_starter(c: f64, eta: f64, r0: f64, tau: f64) -> f64 {
     w - b / 3.0
 }
 
+/// Constants of the orbit shared by the solver's pieces.
+#[derive(Clone, Copy)]
+struct Orbit {
+    gm: f64,
+    igm: f64,
+    r0: f64,
+    ir0: f64,
+    zeta: f64,
+    beta: f64,
+    /// sqrt(|beta|)
+    sb: f64,
+    /// 1/|beta| (0 if beta == 0)
+    ib: f64,
+}
+
+/// Upper bound on the root for `beta <= 0`: there `d2r/ds2 = gm - beta r >= gm`,
+/// so `t >= r0 s + eta s^2/2 + gm s^3/6`; and `r >= r0` when `eta >= 0`.
+#[inline(never)]
+fn apriori_hi(igm: f64, ir0: f64, eta: f64, tau: f64) -> f64 {
+    1.001
+        * if eta >= 0.0 {
+            (tau * ir0).min((6.0 * tau * igm).cbrt())
+        } else {
+            (-6.0 * eta * igm).max((12.0 * tau * igm).cbrt())
+        }
+}
+
 /// Starting value for `s` (tau > 0, eta already time-reversed if needed).
 #[inline]
-fn starter(gm: f64, r0: f64, eta: f64, zeta: f64, beta: f64, sb: f64, mt: f64, tau: f64) -> f64 {
+fn starter(k: &Orbit, eta: f64, mt: f64, tau: f64) -> f64 {
+    let Orbit { gm, igm, r0, ir0, zeta, beta, sb, .. } = *k;
+    // Short arcs: reversion of the 5th-order series
+    // t = r0 s + eta s^2/2 + zeta s^3/6 - beta eta s^4/24 - beta zeta s^5/120.
+    let y = tau * ir0;
+    let t2 = 0.5 * eta * ir0 * y;
+    let t3 = zeta * ir0 * (1.0 / 6.0) * y * y;
+    let t4 = -beta * y * y * t2 * (1.0 / 12.0);
+    let t5 = -beta * y * y * t3 * (1.0 / 20.0);
+    let b2 = -t2;
+    let b3 = 2.0 * t2 * t2 - t3;
+    let b4 = -5.0 * t2 * t2 * t2 + 5.0 * t2 * t3 - t4;
+    let b5 = 14.0 * t2 * t2 * t2 * t2 - 21.0 * t2 * t2 * t3 + 6.0 * t2 * t4 + 3.0 * t3 * t3 - t5;
+    if b2.abs() < 0.15 && b3.abs() < 0.02 && b4.abs() < 3e-3 && b5.abs() < 5e-4 {
+        return y * (1.0 + (b2 + (b3 + (b4 + b5))));
+    }
     if !(mt >= MT_SMALL) {
-        // short arc (|beta| s^2 <~ 1): series reversion of
-        // t = r0 s + eta s^2/2 + zeta s^3/6 + O(beta s^4)
-        let tr = tau / r0;
-        let b2 = -0.5 * eta / r0;
-        let b3 = (0.5 * eta * eta / r0 - zeta / 6.0) / r0;
-        let s2 = b2 * tr;
-        let s3 = b3 * tr * tr;
-        if s2.abs() < 0.01 && s3.abs() < 0.01 {
-            tr * (1.0 + s2 + s3)
-        } else {
-            cubic_starter(zeta.max(gm), eta, r0, tau)
-        }
+        // |beta| s^2 <~ 1: parabolic (Barker) cubic
+        cubic_starter(zeta.max(gm), eta, r0, tau)
     } else if beta > 0.0 {
         // Danby's starter E = M + 0.85 e sign(sin M), in x = E - E0
-        let ec = zeta / gm; // e cos E0
-        let es = eta * sb / gm; // e sin E0
+        let ec = zeta * igm; // e cos E0
+        let es = eta * sb * igm; // e sin E0
         let e = (ec * ec + es * es).sqrt();
         let e0 = es.atan2(ec);
         let mut m = e0 - es + mt;
@@ -240,8 +289,8 @@ fn starter(gm: f64, r0: f64, eta: f64, zeta: f64, beta: f64, sb: f64, mt: f64, t
         (mt - es + 0.85 * e * m.signum()) / sb
     } else {
         // Danby's hyperbolic starter H = sign(M) ln(2|M|/e + 1.8), x = H - H0
-        let ec = zeta / gm; // e cosh H0
-        let es = eta * sb / gm; // e sinh H0
+        let ec = zeta * igm; // e cosh H0
+        let es = eta * sb * igm; // e sinh H0
         let e = (ec * ec - es * es).max(1.0).sqrt();
         let h0 = ((ec + es).max(f64::MIN_POSITIVE) / e).ln();
         let m = es - h0 + mt;
@@ -250,138 +299,126 @@ fn starter(gm: f64, r0: f64, eta: f64, zeta: f64, beta: f64, sb: f64, mt: f64, t
     }
 }
 
+#[inline]
+fn g_ok(g: [f64; 4]) -> Result<[f64; 4], SolverError> {
+    if g[0].is_finite() && g[1].is_finite() && g[2].is_finite() && g[3].is_finite() {
+        Ok(g)
+    } else {
+        Err(SolverError::NonFinite)
+    }
+}
+
 /// Solves `r0 s + eta G2(s) + zeta G3(s) = tau` for `s > 0` (tau > 0).
 /// Returns the G-functions at the root and the number of evaluations.
-fn solve(gm: f64, r0: f64, eta: f64, zeta: f64, beta: f64, tau: f64) -> Result<([f64; 4], u32), SolverError> {
-    let sb = beta.abs().sqrt();
-    let ib = if beta != 0.0 { 1.0 / beta.abs() } else { 0.0 };
-    // mean-anomaly travel n*tau (<= pi for ellipses after the reduction)
-    let mt = beta.abs() * sb * tau / gm;
+///
+/// `k` holds the orbit constants; `mt = n tau` is the mean-anomaly travel
+/// (`<= pi` for ellipses after the period reduction).
+fn solve(k: &Orbit, eta: f64, tau: f64, mt: f64) -> Result<([f64; 4], u32), SolverError> {
+    let Orbit { gm, igm, r0, ir0, zeta, beta, sb, ib } = *k;
 
-    // A-priori bracket of the root.
+    // Bracket of the root.  Ellipses: x = E - E0 satisfies
+    // Mt/(1+e) <= x <= Mt + 2e.  Otherwise the upper end is found only if
+    // bisection is ever needed (see `apriori_hi`).
     let mut lo: f64;
     let mut hi: f64;
     if beta > 0.0 {
-        // x = E - E0 satisfies Mt/(1+e) <= x <= Mt + 2e
         lo = 0.4999 * mt / sb;
         hi = (mt + 2.001) / sb;
+        if !(lo >= 0.0 && lo.is_finite()) {
+            lo = 0.0;
+        }
+        if !(hi < f64::MAX) {
+            hi = f64::MAX;
+        }
     } else {
-        // d2r/ds2 = gm - beta r >= gm, so t >= r0 s + eta s^2/2 + gm s^3/6;
-        // and r >= r0 when eta >= 0.
         lo = 0.0;
-        hi = 1.001
-            * if eta >= 0.0 {
-                (tau / r0).min((6.0 * tau / gm).cbrt())
-            } else {
-                (-6.0 * eta / gm).max((12.0 * tau / gm).cbrt())
-            };
-    }
-    if !(lo >= 0.0 && lo.is_finite()) {
-        lo = 0.0;
-    }
-    if !(hi < f64::MAX) {
-        hi = f64::MAX;
-    }
-    if !(hi > lo) {
-        return Err(SolverError::NonFinite);
+        hi = f64::INFINITY;
     }
     // whether F(hi) > 0 is known (a priori, or by a finite evaluation)
     let mut hi_verified = true;
 
-    let mut s = starter(gm, r0, eta, zeta, beta, sb, mt, tau);
+    let mut s = starter(k, eta, mt, tau);
     if !(s > lo && s < hi) {
         s = if s <= lo { lo } else if s >= hi { hi } else { 0.5 * lo + 0.5 * hi };
     }
 
-    let mut g = g_functions(beta, sb, ib, s);
     let mut it: u32 = 0;
-    loop {
-        if it >= MAX_ITER {
-            return Err(SolverError::NoConvergence);
-        }
+    while it < MAX_ITER {
         it += 1;
+        let g = g_functions(beta, sb, ib, s);
         let f = r0 * s + eta * g[2] + zeta * g[3] - tau;
-        let mut done = false;
-        let next;
-        let mut bisect = false;
         if !f.is_finite() {
             // overflow of the G-functions: only happens beyond the root
             hi = s;
             hi_verified = false;
-            bisect = true;
         } else {
-            if f == 0.0 {
-                return Ok((g, it));
-            }
             if f < 0.0 {
                 lo = s;
             } else {
                 hi = s;
                 hi_verified = true;
             }
-            let fp = r0 + eta * g[1] + zeta * g[2]; // = r >= 0
-            let fpp = eta * g[0] + zeta * g[1];
+            let fp = r0 + eta * g[1] + zeta * g[2]; // F' = r >= 0
+            let fpp = eta * g[0] + zeta * g[1]; // F'' = dr/ds
             let disc = (16.0 * fp * fp - 20.0 * f * fpp).abs().sqrt();
             let den = if fp >= 0.0 { fp + disc } else { fp - disc };
             let ds = -5.0 * f / den;
-            let cand = s + ds;
-            if it <= LAGUERRE_ITER && ds.abs() <= STEP_TOL * s.abs() {
-                next = cand.max(lo).min(hi);
-                done = true;
-            } else if it <= LAGUERRE_ITER && cand > lo && cand < hi {
-                next = cand;
-            } else {
-                next = 0.0; // replaced below
-                bisect = true;
+            // Asymptotic error left by this Laguerre step: K ds^3, with
+            // K = (3/32) (F''/F')^2 - F'''/(6 F') and F''' = gm - beta r.
+            let ifp = 1.0 / fp;
+            let kk = 0.09375 * (fpp * ifp) * (fpp * ifp) + (gm - beta * fp).abs() * ifp * (1.0 / 6.0);
+            let ads = ds.abs();
+            if it <= LAGUERRE_ITER
+                && ads <= 1e-3 * s.abs()
+                && ads * sb <= 1e-3
+                && 4.0 * kk * ads * ads * ads <= 1e-17 * s.abs()
+            {
+                // Converged: s + ds is the root to round-off.  Move the
+                // G-functions there by Taylor expansion (remainder w^5/120).
+                return g_ok(g_shift(g, beta, ds)).map(|g| (g, it));
             }
-            if !bisect {
-                s = next;
-                g = g_functions(beta, sb, ib, s);
-                if done {
-                    return if g[0].is_finite() && g[1].is_finite() && g[2].is_finite() {
-                        Ok((g, it + 1))
-                    } else {
-                        Err(SolverError::NonFinite)
-                    };
-                }
+            let cand = s + ds;
+            if it <= LAGUERRE_ITER && cand > lo && cand < hi {
+                s = cand;
                 continue;
             }
         }
         // bisection (geometric while the bracket spans decades)
-        debug_assert!(bisect);
-        let mid = if lo > 0.0 && hi > 16.0 * lo {
-            lo.sqrt() * hi.sqrt()
-        } else {
-            lo + 0.5 * (hi - lo)
-        };
+        if !(hi < f64::INFINITY) {
+            hi = apriori_hi(igm, ir0, eta, tau).max(2.0 * lo).min(f64::MAX);
+        }
+        let mid = if lo > 0.0 && hi > 16.0 * lo { lo.sqrt() * hi.sqrt() } else { lo + 0.5 * (hi - lo) };
         if hi - lo <= 4.5e-16 * hi || !(mid > lo && mid < hi) {
             if !hi_verified {
                 // the root lies where the G-functions overflow
                 return Err(SolverError::NonFinite);
             }
-            done = true;
+            return g_ok(g_functions(beta, sb, ib, hi)).map(|g| (g, it + 1));
         }
-        s = if mid > lo && mid < hi { mid } else { hi };
-        g = g_functions(beta, sb, ib, s);
-        if done {
-            return if g[0].is_finite() && g[1].is_finite() && g[2].is_finite() {
-                Ok((g, it + 1))
-            } else {
-                Err(SolverError::NonFinite)
-            };
-        }
+        s = mid;
     }
+    Err(SolverError::NoConvergence)
 }
 
 /// r(t) = r0 + f_minus_1*r0 + g*v0 ; v(t) = v0 + fdot*r0 + gdot_minus_1*v0
-pub fn lagrange_coefficients(gm: f64, r0: [f64; 3], v0: [f64; 3], t: f64) -> Result<LagrangeCoefficients, SolverError> {
+pub fn lagrange_coefficients(
+    gm: f64,
+    r0: [f64; 3],
+    v0: [f64; 3],
+    t: f64,
+) -> Result<LagrangeCoefficients, SolverError> {
     lagrange_with_iterations(gm, r0, v0, t).map(|(c, _)| c)
 }
 
 /// As [`lagrange_coefficients`], also returning how many evaluations of
 /// Kepler's equation were made (diagnostics).
 #[inline]
-pub(crate) fn lagrange_with_iterations(gm: f64, r0: [f64; 3], v0: [f64; 3], t: f64) -> Result<(LagrangeCoefficients, u32), SolverError> {
+pub(crate) fn lagrange_with_iterations(
+    gm: f64,
+    r0: [f64; 3],
+    v0: [f64; 3],
+    t: f64,
+) -> Result<(LagrangeCoefficients, u32), SolverError> {
     if !(gm.is_finite() && t.is_finite() && all_finite(r0) && all_finite(v0)) {
         return Err(SolverError::NonFinite);
     }
@@ -392,24 +429,34 @@ pub(crate) fn lagrange_with_iterations(gm: f64, r0: [f64; 3], v0: [f64; 3], t: f
     if r0n == 0.0 {
         return Err(SolverError::Singular);
     }
-    const ZERO: LagrangeCoefficients = LagrangeCoefficients { f_minus_1: 0.0, g: 0.0, fdot: 0.0, gdot_minus_1: 0.0 };
+    const ZERO: LagrangeCoefficients = LagrangeCoefficients {
+        f_minus_1: 0.0,
+        g: 0.0,
+        fdot: 0.0,
+        gdot_minus_1: 0.0,
+    };
     if t == 0.0 {
         return Ok((ZERO, 0));
     }
     let vv = dot(v0, v0);
     let eta = dot(r0, v0);
-    let beta = 2.0 * gm / r0n - vv;
+    let ir0 = 1.0 / r0n;
+    let igm = 1.0 / gm;
+    let beta = 2.0 * gm * ir0 - vv;
     let zeta = r0n * vv - gm; // = gm - beta r0
-    if !(r0n.is_finite() && vv.is_finite() && eta.is_finite() && beta.is_finite() && zeta.is_finite()) {
+    if !(r0n.is_finite() && vv.is_finite() && eta.is_finite() && beta.is_finite() && zeta.is_finite() && igm.is_finite()) {
         return Err(SolverError::NonFinite);
     }
+    let sb = beta.abs().sqrt();
+    let ib = if beta != 0.0 { 1.0 / beta.abs() } else { 0.0 };
+    // mean motion (its hyperbolic analogue when beta < 0)
+    let n = beta.abs() * sb * igm;
 
     // Bound orbit: reduce t to [-P/2, P/2] (the % is exact).
     let mut tr = t;
-    if beta > 0.0 {
-        let n = beta * beta.sqrt() / gm;
+    if beta > 0.0 && tr.abs() * n > PI {
         let period = TAU / n;
-        if period.is_finite() && period > 0.0 && tr.abs() > 0.5 * period {
+        if period.is_finite() && period > 0.0 {
             tr %= period;
             if tr > 0.5 * period {
                 tr -= period;
@@ -424,7 +471,8 @@ pub(crate) fn lagrange_with_iterations(gm: f64, r0: [f64; 3], v0: [f64; 3], t: f
 
     // Time reversal: solve for tau = |t| > 0 with eta -> sign(t) eta.
     let (sgn, tau, eta_s) = if tr < 0.0 { (-1.0, -tr, -eta) } else { (1.0, tr, eta) };
-    let (g, iters) = solve(gm, r0n, eta_s, zeta, beta, tau)?;
+    let orbit = Orbit { gm, igm, r0: r0n, ir0, zeta, beta, sb, ib };
+    let (g, iters) = solve(&orbit, eta_s, tau, n * tau)?;
     let r = r0n + eta_s * g[1] + zeta * g[2];
     if !r.is_finite() {
         return Err(SolverError::NonFinite);
@@ -432,11 +480,13 @@ pub(crate) fn lagrange_with_iterations(gm: f64, r0: [f64; 3], v0: [f64; 3], t: f
     if !(r > 0.0) {
         return Err(SolverError::Singular);
     }
+    let ir = 1.0 / r;
+    let gmg2 = gm * g[2];
     let c = LagrangeCoefficients {
-        f_minus_1: -gm * g[2] / r0n,
+        f_minus_1: -gmg2 * ir0,
         g: sgn * (r0n * g[1] + eta_s * g[2]),
-        fdot: -sgn * gm * g[1] / (r0n * r),
-        gdot_minus_1: -gm * g[2] / r,
+        fdot: -sgn * gm * g[1] * (ir0 * ir),
+        gdot_minus_1: -gmg2 * ir,
     };
     if c.f_minus_1.is_finite() && c.g.is_finite() && c.fdot.is_finite() && c.gdot_minus_1.is_finite() {
         Ok((c, iters))
@@ -446,7 +496,12 @@ pub(crate) fn lagrange_with_iterations(gm: f64, r0: [f64; 3], v0: [f64; 3], t: f
 }
 
 /// The state after time t.
-pub fn propagate(gm: f64, r0: [f64; 3], v0: [f64; 3], t: f64) -> Result<([f64; 3], [f64; 3]), SolverError> {
+pub fn propagate(
+    gm: f64,
+    r0: [f64; 3],
+    v0: [f64; 3],
+    t: f64,
+) -> Result<([f64; 3], [f64; 3]), SolverError> {
     let c = lagrange_coefficients(gm, r0, v0, t)?;
     let mut r = [0.0; 3];
     let mut v = [0.0; 3];

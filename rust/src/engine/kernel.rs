@@ -52,13 +52,19 @@ impl<const L: usize> Monitor<L> {
     fn observe<S: SplitHamiltonian<N>, const N: usize>(&mut self, sys: &S, s: &[Lanes<L>; N]) {
         let e = sys.energy(s);
         for l in 0..L {
-            let scale = if self.e0[l] == 0.0 { 1.0 } else { self.e0[l].abs() };
+            let scale = if self.e0[l] == 0.0 {
+                1.0
+            } else {
+                self.e0[l].abs()
+            };
             self.max_de[l] = self.max_de[l].max((e[l] - self.e0[l]).abs() / scale);
         }
         if S::HAS_ANGULAR_MOMENTUM {
             let h = sys.angular_momentum(s);
             for l in 0..L {
-                let d2 = (0..3).map(|i| (h[i][l] - self.h0[i][l]).powi(2)).sum::<f64>();
+                let d2 = (0..3)
+                    .map(|i| (h[i][l] - self.h0[i][l]).powi(2))
+                    .sum::<f64>();
                 let n2 = (0..3).map(|i| self.h0[i][l].powi(2)).sum::<f64>();
                 let scale = if n2 == 0.0 { 1.0 } else { n2.sqrt() };
                 self.max_dh[l] = self.max_dh[l].max(d2.sqrt() / scale);
@@ -200,18 +206,37 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
     let mut done = 0u64;
     let mut saved = 0usize;
     while done < steps {
-        let to_save = if save_every > 0 { save_every - done % save_every } else { u64::MAX };
+        let to_save = if save_every > 0 {
+            save_every - done % save_every
+        } else {
+            u64::MAX
+        };
         let chunk = CHECK_INTERVAL.min(steps - done).min(to_save);
         let start = bs.clone();
         bs.block.closest = [f64::INFINITY; L];
-        run_steps::<S, U, N, L>(sys, stepper, &mut bs.block, &mut rate, &mut bs.monitor, chunk);
+        run_steps::<S, U, N, L>(
+            sys,
+            stepper,
+            &mut bs.block,
+            &mut rate,
+            &mut bs.monitor,
+            chunk,
+        );
         let mut parked = false;
         for lane in 0..bs.lanes {
             if bs.stops[lane].is_none()
-                && sys.fault(&bs.block.lane(lane), bs.block.closest[lane]).is_some()
+                && sys
+                    .fault(&bs.block.lane(lane), bs.block.closest[lane])
+                    .is_some()
             {
-                let stop =
-                    replay_lane::<S, U, N, L>(sys, stepper, &start, lane, steps_before + done, chunk);
+                let stop = replay_lane::<S, U, N, L>(
+                    sys,
+                    stepper,
+                    &start,
+                    lane,
+                    steps_before + done,
+                    chunk,
+                );
                 if stop.is_some() {
                     bs.stops[lane] = stop;
                     park_lane(bs, lane);

@@ -77,7 +77,10 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
     /// `y` holds `n` public states of `S::PUBLIC_DIM` values each, already validated.
     pub fn new(system: S, settings: Settings, y: &[f64]) -> Self {
         let dim = S::PUBLIC_DIM;
-        let states: Vec<[f64; N]> = y.chunks_exact(dim).map(|row| system.from_public(row)).collect();
+        let states: Vec<[f64; N]> = y
+            .chunks_exact(dim)
+            .map(|row| system.from_public(row))
+            .collect();
         let stepper = match &settings.scheme {
             Scheme::Splitting(s) => Stepper::Splitting(ScaledSplitting::new(s, settings.dt)),
             Scheme::Rk4 => Stepper::Rk4(settings.dt),
@@ -94,7 +97,14 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
                 }
             })
             .collect();
-        Batch { system, settings, stepper, n: states.len(), blocks, steps_done: 0 }
+        Batch {
+            system,
+            settings,
+            stepper,
+            n: states.len(),
+            blocks,
+            steps_done: 0,
+        }
     }
 
     /// Values per orbit in a snapshot: state, compensation, the stop record, monitor.
@@ -128,16 +138,29 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         threads: Option<usize>,
     ) -> Result<(), Error> {
         let dim = S::PUBLIC_DIM;
-        let rows = if save_every == 0 { 0 } else { (steps / save_every) as usize };
+        let rows = if save_every == 0 {
+            0
+        } else {
+            (steps / save_every) as usize
+        };
         if row_offset + rows > rows_total || out.len() != self.n * rows_total * dim {
-            return Err(invalid("advance: the output buffer does not fit the saved states"));
+            return Err(invalid(
+                "advance: the output buffer does not fit the saved states",
+            ));
         }
         let (sys, stepper, compensated) = (&self.system, &self.stepper, self.settings.compensated);
         let before = self.steps_done;
         let run = |bs: &mut BlockState<N, L>, slab: &mut [f64]| {
-            let target = SaveTarget { out: slab, rows_total, row_offset, dim };
+            let target = SaveTarget {
+                out: slab,
+                rows_total,
+                row_offset,
+                dim,
+            };
             if compensated {
-                simd::advance::<S, Compensated, N, L>(sys, stepper, bs, before, steps, save_every, target)
+                simd::advance::<S, Compensated, N, L>(
+                    sys, stepper, bs, before, steps, save_every, target,
+                )
             } else {
                 simd::advance::<S, Plain, N, L>(sys, stepper, bs, before, steps, save_every, target)
             }
@@ -152,7 +175,10 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
                 if slab == 0 {
                     blocks.par_iter_mut().for_each(|bs| run(bs, &mut []));
                 } else {
-                    blocks.par_iter_mut().zip(out.par_chunks_mut(slab)).for_each(|(bs, o)| run(bs, o));
+                    blocks
+                        .par_iter_mut()
+                        .zip(out.par_chunks_mut(slab))
+                        .for_each(|(bs, o)| run(bs, o));
                 }
             });
         }
@@ -170,7 +196,11 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
     fn statuses(&self) -> Vec<OrbitStatus> {
         self.blocks
             .iter()
-            .flat_map(|bs| bs.stops[..bs.lanes].iter().map(|s| s.map(|s| (s.fault, s.step))))
+            .flat_map(|bs| {
+                bs.stops[..bs.lanes]
+                    .iter()
+                    .map(|s| s.map(|s| (s.fault, s.step)))
+            })
             .collect()
     }
 
@@ -266,7 +296,10 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
                 }
             }
             // Padding lanes follow the last real one, as when the batch was built.
-            let (s, c) = (bs.block.lane(bs.lanes - 1), bs.block.lane_comp(bs.lanes - 1));
+            let (s, c) = (
+                bs.block.lane(bs.lanes - 1),
+                bs.block.lane_comp(bs.lanes - 1),
+            );
             for lane in bs.lanes..L {
                 bs.block.set_lane(lane, &s, &c);
             }
@@ -287,7 +320,9 @@ fn fault_from_code(c: f64) -> Result<Fault, Error> {
     match c {
         c if c == 1.0 => Ok(Fault::Collision),
         c if c == 2.0 => Ok(Fault::NonFinite),
-        _ => Err(Error::CorruptState(format!("engine state: unknown stop code {c}"))),
+        _ => Err(Error::CorruptState(format!(
+            "engine state: unknown stop code {c}"
+        ))),
     }
 }
 
@@ -299,13 +334,18 @@ pub fn build<S: SplitHamiltonian<N>, const N: usize>(
 ) -> Result<Box<dyn Engine>, Error> {
     let dim = S::PUBLIC_DIM;
     if y.is_empty() || y.len() % dim != 0 {
-        return Err(invalid(format!("y0: expected a non-empty batch of states of {dim} values")));
+        return Err(invalid(format!(
+            "y0: expected a non-empty batch of states of {dim} values"
+        )));
     }
     if !y.iter().all(|v| v.is_finite()) {
         return Err(invalid("y0: every state value must be finite"));
     }
     if !settings.dt.is_finite() || settings.dt == 0.0 {
-        return Err(invalid(format!("dt: must be finite and non-zero, got {}", settings.dt)));
+        return Err(invalid(format!(
+            "dt: must be finite and non-zero, got {}",
+            settings.dt
+        )));
     }
     Ok(if y.len() == dim {
         Box::new(Batch::<S, N, 1>::new(system, settings, y))

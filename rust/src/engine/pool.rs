@@ -32,12 +32,17 @@ pub fn pool(threads: Option<usize>) -> Result<Arc<ThreadPool>, Error> {
         return Err(invalid("threads: must be a positive integer or None"));
     }
     let pid = std::process::id();
-    let mut guard = POOLS.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let mut guard = POOLS
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     if guard.as_ref().is_some_and(|p| p.pid != pid) {
         // Inherited through fork: the worker threads are gone; never touch these pools.
         std::mem::forget(guard.take());
     }
-    let pools = guard.get_or_insert_with(|| Pools { pid, by_threads: Vec::new() });
+    let pools = guard.get_or_insert_with(|| Pools {
+        pid,
+        by_threads: Vec::new(),
+    });
     if let Some((_, p)) = pools.by_threads.iter().find(|(t, _)| *t == threads) {
         return Ok(p.clone());
     }

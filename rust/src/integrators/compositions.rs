@@ -65,11 +65,23 @@ mod tests {
         for s in splittings() {
             let a: f64 = s.kicks.iter().sum();
             let b: f64 = s.drifts.iter().sum();
-            assert!((a - 1.0).abs() < 1e-14 && (b - 1.0).abs() < 1e-14, "{}", s.name);
+            assert!(
+                (a - 1.0).abs() < 1e-14 && (b - 1.0).abs() < 1e-14,
+                "{}",
+                s.name
+            );
             let k = &s.kicks;
             let d = &s.drifts;
-            assert!(k.iter().zip(k.iter().rev()).all(|(x, y)| x == y), "{}", s.name);
-            assert!(d.iter().zip(d.iter().rev()).all(|(x, y)| x == y), "{}", s.name);
+            assert!(
+                k.iter().zip(k.iter().rev()).all(|(x, y)| x == y),
+                "{}",
+                s.name
+            );
+            assert!(
+                d.iter().zip(d.iter().rev()).all(|(x, y)| x == y),
+                "{}",
+                s.name
+            );
         }
     }
 }

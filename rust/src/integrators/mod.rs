@@ -31,7 +31,12 @@ impl Splitting {
             kicks.push(0.5 * (weights[i - 1] + weights[i]));
         }
         kicks.push(0.5 * weights[m - 1]);
-        Splitting { name, order, kicks, drifts: weights.to_vec() }
+        Splitting {
+            name,
+            order,
+            kicks,
+            drifts: weights.to_vec(),
+        }
     }
 
     pub fn stages(&self) -> usize {

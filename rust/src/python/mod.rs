@@ -3,7 +3,10 @@
 //! first; the core checks again, and its errors become Python exceptions here, in one
 //! place (`to_py_err`).
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArrayDyn};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArrayDyn,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -55,7 +58,9 @@ impl PyEngine {
                 y0.shape()[1]
             )));
         }
-        let inner = py.detach(|| spec.engine(method, dt, compensated, monitor, y)).map_err(to_py_err)?;
+        let inner = py
+            .detach(|| spec.engine(method, dt, compensated, monitor, y))
+            .map_err(to_py_err)?;
         Ok(PyEngine { inner })
     }
 
@@ -107,7 +112,11 @@ impl PyEngine {
 
     /// Per orbit: `None`, or `(reason, steps completed before it stopped)`.
     fn statuses(&self) -> Vec<Option<(&'static str, u64)>> {
-        self.inner.statuses().into_iter().map(|s| s.map(|(f, step)| (f.name(), step))).collect()
+        self.inner
+            .statuses()
+            .into_iter()
+            .map(|s| s.map(|(f, step)| (f.name(), step)))
+            .collect()
     }
 
     /// Per orbit running maxima `(energy, angular momentum)`, or None when unmonitored.
@@ -115,7 +124,9 @@ impl PyEngine {
         &self,
         py: Python<'py>,
     ) -> Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
-        self.inner.monitor().map(|(e, h)| (PyArray1::from_vec(py, e), PyArray1::from_vec(py, h)))
+        self.inner
+            .monitor()
+            .map(|(e, h)| (PyArray1::from_vec(py, e), PyArray1::from_vec(py, h)))
     }
 
     fn snapshot<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -148,7 +159,34 @@ fn invariants<'py>(
     let ys = contiguous(y.as_slice(), "y")?;
     let (mut e, mut h) = (vec![0.0; n], vec![0.0; 3 * n]);
     py.detach(|| spec.invariants(ys, &mut e, &mut h));
-    Ok((PyArray1::from_vec(py, e), PyArray1::from_vec(py, h).reshape([n, 3])?))
+    Ok((
+        PyArray1::from_vec(py, e),
+        PyArray1::from_vec(py, h).reshape([n, 3])?,
+    ))
+}
+
+/// The exact Kepler solution of `n` states `(n, 6)` at `k` times: `(n, k, 6)`, and how
+/// many states the solver failed on (their rows are NaN).
+#[pyfunction]
+fn propagate_kepler<'py>(
+    py: Python<'py>,
+    gm: f64,
+    y0: PyReadonlyArray2<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(Bound<'py, numpy::PyArray3<f64>>, usize)> {
+    let (n, k) = (y0.shape()[0], t.shape()[0]);
+    if y0.shape()[1] != 6 {
+        return Err(PyValueError::new_err(
+            "y0: the last axis must have 6 values",
+        ));
+    }
+    let (ys, ts) = (
+        contiguous(y0.as_slice(), "y0")?,
+        contiguous(t.as_slice(), "t")?,
+    );
+    let mut out = vec![0.0; n * k * 6];
+    let failed = py.detach(|| crate::analytic::propagate_batch(gm, ys, ts, &mut out));
+    Ok((PyArray1::from_vec(py, out).reshape([n, k, 6])?, failed))
 }
 
 /// The methods a system supports.
@@ -172,6 +210,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEngine>()?;
     m.add_function(wrap_pyfunction!(invariants, m)?)?;
     m.add_function(wrap_pyfunction!(methods, m)?)?;
+    m.add_function(wrap_pyfunction!(propagate_kepler, m)?)?;
     m.add_function(wrap_pyfunction!(simd_level, m)?)?;
     m.add("LANES", engine::LANES)?;
     m.add("CHECK_INTERVAL", engine::kernel::CHECK_INTERVAL)?;

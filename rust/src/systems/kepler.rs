@@ -14,7 +14,10 @@ pub struct Kepler {
 
 impl Kepler {
     pub fn new(gm: f64) -> Self {
-        Kepler { gm, collision_radius: 0.0 }
+        Kepler {
+            gm,
+            collision_radius: 0.0,
+        }
     }
 }
 

@@ -5,10 +5,20 @@
 //! the end of one stage and the kick at the start of the next.
 
 pub mod kepler;
+pub mod kepler_relativistic;
+pub mod radial_kepler;
+pub mod simple_pendulum;
+pub mod spherical_pendulum;
+pub mod two_body;
 
 use crate::lanes::{Block, Lanes, Update};
 
 pub use kepler::Kepler;
+pub use kepler_relativistic::KeplerRelativistic;
+pub use radial_kepler::RadialKepler;
+pub use simple_pendulum::SimplePendulum;
+pub use spherical_pendulum::SphericalPendulum;
+pub use two_body::TwoBody;
 
 /// Why an orbit stopped before the requested number of steps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -1,0 +1,247 @@
+//! The spherical pendulum, L = ½ m l² (θ̇² + φ̇² sin²θ) + m g l cos θ, θ from the
+//! downward vertical (z = −l cos θ).
+//!
+//! The spherical-coordinate equations are singular at the poles (φ̇ = p_φ/(m l² sin²θ)),
+//! exactly where a planar swing passes. So the engine integrates on the constraint
+//! sphere in Cartesian coordinates, internal state [x, y, z, vx, vy, vz, φ]:
+//! - drift, the exact flow of T = ½ m |v|²: the geodesic flow, a rotation of r and v in
+//!   their common plane by the angle α = |v| h / l;
+//! - kick, the exact flow of V = m g z with the position fixed: v += h a, where a is the
+//!   gravity acceleration projected on the tangent plane at r.
+//!
+//! Both conserve p_φ = m (x vy − y vx) and both are exact flows, so every composition
+//! applies. The last slot accumulates the azimuth across drifts (the wrapped change of
+//! atan2(y, x)), so the public φ is continuous, not confined to (−π, π].
+
+use std::f64::consts::{PI, TAU};
+
+use super::{non_finite, Fault, SplitHamiltonian};
+use crate::lanes::{Block, Lanes, Update};
+
+/// Slot of the accumulated azimuth.
+const PHI: usize = 6;
+
+/// Below this rotation angle, sin α / α is its Taylor polynomial 1 − α²/6 (the next
+/// term, α⁴/120, is under 1e-18), which also covers α = 0, a bob at rest.
+const SMALL_ANGLE: f64 = 1e-4;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphericalPendulum {
+    pub length: f64,
+    /// Any finite value: zero is free motion on the sphere, negative an inverted gravity.
+    pub g: f64,
+    pub mass: f64,
+}
+
+impl SphericalPendulum {
+    pub fn new(length: f64, g: f64, mass: f64) -> Self {
+        SphericalPendulum { length, g, mass }
+    }
+}
+
+/// `d` reduced to (−π, π], for a `d` in (−3π, 3π).
+#[inline(always)]
+fn wrap(d: f64) -> f64 {
+    if d > PI {
+        d - TAU
+    } else if d <= -PI {
+        d + TAU
+    } else {
+        d
+    }
+}
+
+impl SplitHamiltonian<7> for SphericalPendulum {
+    const PUBLIC_DIM: usize = 4;
+    const KICKED: &'static [usize] = &[3, 4, 5];
+    const HAS_ANGULAR_MOMENTUM: bool = true;
+
+    fn from_public(&self, y: &[f64]) -> [f64; 7] {
+        let (theta, phi, theta_dot, phi_dot) = (y[0], y[1], y[2], y[3]);
+        let l = self.length;
+        let (st, ct) = theta.sin_cos();
+        let (sp, cp) = phi.sin_cos();
+        [
+            l * st * cp,
+            l * st * sp,
+            -l * ct,
+            l * (theta_dot * ct * cp - phi_dot * st * sp),
+            l * (theta_dot * ct * sp + phi_dot * st * cp),
+            l * theta_dot * st,
+            phi,
+        ]
+    }
+
+    fn to_public(&self, s: &[f64; 7], y: &mut [f64]) {
+        let (x, yy, z, vx, vy, vz, phi_acc) = (s[0], s[1], s[2], s[3], s[4], s[5], s[6]);
+        let rho = x.hypot(yy);
+        // atan2(ρ, −z) = acos(−z/l) on the sphere, but stays accurate near the poles,
+        // where acos loses half the digits.
+        let theta = rho.atan2(-z);
+        let r2 = rho * rho + z * z;
+        let (phi, rho_dot, phi_dot) = if rho > 0.0 {
+            let (cx, cy) = (x / rho, yy / rho);
+            // The azimuth of the position, on the branch the accumulated slot tracks
+            // (they agree to round-off under the splittings; rk4 integrates the slot
+            // through the singular φ̇ = p_φ/(m ρ²), so the position has the last word).
+            let phi = phi_acc + wrap((yy.atan2(x) - phi_acc).rem_euclid(TAU));
+            (phi, cx * vx + cy * vy, (cx * vy - cy * vx) / rho)
+        } else {
+            // At the pole the azimuth is the accumulated one; p_φ = 0 there, so φ̇ = 0,
+            // and θ̇ is the horizontal velocity along that azimuth.
+            let (sp, cp) = phi_acc.sin_cos();
+            (phi_acc, cp * vx + sp * vy, 0.0)
+        };
+        let theta_dot = if r2 > 0.0 {
+            (rho * vz - z * rho_dot) / r2
+        } else {
+            0.0
+        };
+        y[0] = theta;
+        y[1] = phi;
+        y[2] = theta_dot;
+        y[3] = phi_dot;
+    }
+
+    #[inline(always)]
+    fn kick_rate<const L: usize>(&self, b: &mut Block<7, L>, rate: &mut [Lanes<L>; 7]) {
+        let s = &b.s;
+        for l in 0..L {
+            let (x, y, z) = (s[0][l], s[1][l], s[2][l]);
+            let rho2 = x * x + y * y;
+            let inv_r2 = 1.0 / (rho2 + z * z);
+            // a = (0, 0, −g) − ((0, 0, −g)·r) r/|r|², with a_z = −g ρ²/|r|² written
+            // without the cancellation of −g + g z²/|r|² near the poles.
+            let k = self.g * z * inv_r2;
+            rate[3][l] = k * x;
+            rate[4][l] = k * y;
+            rate[5][l] = -self.g * rho2 * inv_r2;
+        }
+    }
+
+    #[inline(always)]
+    fn drift<U: Update, const L: usize>(&self, b: &mut Block<7, L>, h: f64) {
+        let inv_l2 = 1.0 / (self.length * self.length);
+        for l in 0..L {
+            let r: [f64; 3] = std::array::from_fn(|i| b.s[i][l]);
+            let v: [f64; 3] = std::array::from_fn(|i| b.s[3 + i][l]);
+            let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+            let omega2 = v2 * inv_l2;
+            let alpha = omega2.sqrt() * h;
+            // r' = r cos α + v sin α/ω, v' = v cos α − r ω sin α, as increments:
+            // cos α − 1 = −2 sin²(α/2) keeps the small rotations of small steps exact.
+            let (sh, ch) = (0.5 * alpha).sin_cos();
+            let cos_m1 = -2.0 * sh * sh;
+            let sin_over_omega = if alpha.abs() < SMALL_ANGLE {
+                h * (1.0 - alpha * alpha / 6.0)
+            } else {
+                h * (2.0 * sh * ch / alpha)
+            };
+            let omega_sin = omega2 * sin_over_omega;
+            let azimuth_before = r[1].atan2(r[0]);
+            for i in 0..3 {
+                let (sr, cr) = (&mut b.s[i][l], &mut b.comp[i][l]);
+                U::add(sr, cr, r[i] * cos_m1 + v[i] * sin_over_omega);
+                let (sv, cv) = (&mut b.s[3 + i][l], &mut b.comp[3 + i][l]);
+                U::add(sv, cv, v[i] * cos_m1 - r[i] * omega_sin);
+            }
+            // A drift turns r by |α| < π (any step that resolves the swing), so the
+            // azimuth turns by less than π and its wrapped change is the true one.
+            let turned = wrap(b.s[1][l].atan2(b.s[0][l]) - azimuth_before);
+            U::add(&mut b.s[PHI][l], &mut b.comp[PHI][l], turned);
+        }
+    }
+
+    #[inline(always)]
+    fn derivative<const L: usize>(&self, s: &[Lanes<L>; 7], ds: &mut [Lanes<L>; 7]) {
+        for l in 0..L {
+            let (x, y, z) = (s[0][l], s[1][l], s[2][l]);
+            let (vx, vy, vz) = (s[3][l], s[4][l], s[5][l]);
+            let rho2 = x * x + y * y;
+            let inv_r2 = 1.0 / (rho2 + z * z);
+            let v2 = vx * vx + vy * vy + vz * vz;
+            // The constrained acceleration: tangential gravity minus the centripetal
+            // v²/|r|² r that keeps the bob on the sphere.
+            let k = (self.g * z - v2) * inv_r2;
+            ds[0][l] = vx;
+            ds[1][l] = vy;
+            ds[2][l] = vz;
+            ds[3][l] = k * x;
+            ds[4][l] = k * y;
+            ds[5][l] = -self.g * rho2 * inv_r2 - v2 * z * inv_r2;
+            ds[PHI][l] = if rho2 > 0.0 {
+                (x * vy - y * vx) / rho2
+            } else {
+                0.0
+            };
+        }
+    }
+
+    #[inline(always)]
+    fn energy<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
+        std::array::from_fn(|l| {
+            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
+            self.mass * (0.5 * v2 + self.g * s[2][l])
+        })
+    }
+
+    #[inline(always)]
+    fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 7]) -> [Lanes<L>; 3] {
+        let p_phi = std::array::from_fn(|l| self.mass * (s[0][l] * s[4][l] - s[1][l] * s[3][l]));
+        [[0.0; L], [0.0; L], p_phi]
+    }
+
+    fn fault(&self, s: &[f64; 7], _closest: f64) -> Option<Fault> {
+        non_finite(s).then_some(Fault::NonFinite)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrators::compositions::splittings;
+    use crate::integrators::stepper::{splitting_step, ScaledSplitting};
+    use crate::lanes::Compensated;
+
+    fn run(p: &SphericalPendulum, y0: [f64; 4], h: f64, steps: usize) -> (Vec<[f64; 7]>, [f64; 7]) {
+        let c = ScaledSplitting::new(&splittings()[1], h);
+        let mut b = Block::<7, 1>::from_states(&[p.from_public(&y0)]);
+        let mut rate = [[0.0; 1]; 7];
+        p.kick_rate(&mut b, &mut rate);
+        let mut states = Vec::with_capacity(steps);
+        for _ in 0..steps {
+            splitting_step::<SphericalPendulum, Compensated, 7, 1>(p, &c, &mut b, &mut rate);
+            states.push(b.lane(0));
+        }
+        (states, p.from_public(&y0))
+    }
+
+    #[test]
+    fn public_state_round_trips() {
+        let p = SphericalPendulum::new(1.3, 9.81, 2.0);
+        for y in [
+            [0.7, -2.0, 0.3, 1.1],
+            [2.9, 5.0, -1.0, 0.2],
+            [0.0, 1.0, 0.8, 0.0],
+        ] {
+            let mut back = [0.0; 4];
+            p.to_public(&p.from_public(&y), &mut back);
+            for k in 0..4 {
+                assert!((back[k] - y[k]).abs() < 1e-12, "{y:?} -> {back:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_planar_swing_through_the_bottom_keeps_p_phi_zero_and_the_energy() {
+        let p = SphericalPendulum::new(1.0, 9.81, 1.0);
+        let (states, s0) = run(&p, [1.0, 0.3, 0.0, 0.0], 1e-3, 5_000);
+        let e0 = p.energy(&Block::<7, 1>::from_states(&[s0]).s)[0];
+        for s in &states {
+            let b = Block::<7, 1>::from_states(&[*s]);
+            assert!(!non_finite(s));
+            assert!(p.angular_momentum(&b.s)[2][0].abs() < 1e-14);
+            assert!(((p.energy(&b.s)[0] - e0) / e0).abs() < 1e-9);
+        }
+    }
+}
