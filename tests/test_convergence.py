@@ -17,6 +17,11 @@ ORDERS = [
     ("yoshida4", 4, 200),
     ("yoshida6", 6, 100),
     ("yoshida8", 8, 100),
+    ("blanesmoan4", 4, 400),
+    ("blanesmoan6", 6, 50),
+    ("kahanli6", 6, 100),
+    ("kahanli8", 8, 50),
+    ("mclachlan8", 8, 50),
     ("rk4", 4, 200),
 ]
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 import keplerfast as kf
 from conftest import kepler_state, period
 
-SYMPLECTIC = ["leapfrog", "yoshida4", "yoshida6", "yoshida8"]
+SYMPLECTIC = ["leapfrog", "yoshida4", "yoshida6", "yoshida8", "blanesmoan4", "blanesmoan6", "kahanli6", "kahanli8", "mclachlan8"]
 ALL = SYMPLECTIC + ["rk4"]
 
 bound_orbits = st.builds(

@@ -87,9 +87,27 @@ impl<const L: usize> Monitor<L> {
 pub struct BlockState<const N: usize, const L: usize> {
     pub block: Block<N, L>,
     pub monitor: Option<Monitor<L>>,
-    pub stops: [Option<Stop<N>>; L],
+    /// Stopped orbits, by lane: rare, so kept apart from the hot state.
+    pub stops: Vec<(usize, Stop<N>)>,
     /// Lanes holding real orbits; the rest pad the block.
     pub lanes: usize,
+}
+
+impl<const N: usize, const L: usize> BlockState<N, L> {
+    pub fn stop(&self, lane: usize) -> Option<&Stop<N>> {
+        self.stops.iter().find(|(l, _)| *l == lane).map(|(_, s)| s)
+    }
+
+    pub fn running(&self, lane: usize) -> bool {
+        self.stop(lane).is_none()
+    }
+
+    pub fn set_stop(&mut self, lane: usize, stop: Option<Stop<N>>) {
+        self.stops.retain(|(l, _)| *l != lane);
+        if let Some(s) = stop {
+            self.stops.push((lane, s));
+        }
+    }
 }
 
 /// Where a block writes its saved states: `lanes` slabs of `rows_total × dim` values,
@@ -167,7 +185,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
 /// A stopped lane keeps being computed with its block; give it a running neighbour's
 /// state so that it carries regular numbers (no overflow or subnormal slow paths).
 fn park_lane<const N: usize, const L: usize>(bs: &mut BlockState<N, L>, lane: usize) {
-    if let Some(donor) = (0..bs.lanes).find(|&l| bs.stops[l].is_none()) {
+    if let Some(donor) = (0..bs.lanes).find(|&l| bs.running(l)) {
         let (s, c) = (bs.block.lane(donor), bs.block.lane_comp(donor));
         bs.block.set_lane(lane, &s, &c);
     }
@@ -183,7 +201,7 @@ fn save_rows<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     for lane in 0..bs.lanes {
         let at = (lane * target.rows_total + target.row_offset + row) * dim;
         let dst = &mut target.out[at..at + dim];
-        match &bs.stops[lane] {
+        match bs.stop(lane) {
             None => sys.to_public(&bs.block.lane(lane), dst),
             Some(_) => dst.fill(f64::NAN),
         }
@@ -224,7 +242,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         );
         let mut parked = false;
         for lane in 0..bs.lanes {
-            if bs.stops[lane].is_none()
+            if bs.running(lane)
                 && sys
                     .fault(&bs.block.lane(lane), bs.block.closest[lane])
                     .is_some()
@@ -238,7 +256,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                     chunk,
                 );
                 if stop.is_some() {
-                    bs.stops[lane] = stop;
+                    bs.set_stop(lane, stop);
                     park_lane(bs, lane);
                     parked = true;
                 }
@@ -264,7 +282,7 @@ pub fn export_states<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     dim: usize,
 ) {
     for lane in 0..bs.lanes {
-        let state = match &bs.stops[lane] {
+        let state = match bs.stop(lane) {
             None => bs.block.lane(lane),
             Some(stop) => stop.state,
         };

@@ -92,7 +92,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
                 BlockState {
                     monitor: settings.monitor.then(|| Monitor::new(&system, &block)),
                     block,
-                    stops: [None; L],
+                    stops: Vec::new(),
                     lanes: chunk.len(),
                 }
             })
@@ -196,11 +196,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
     fn statuses(&self) -> Vec<OrbitStatus> {
         self.blocks
             .iter()
-            .flat_map(|bs| {
-                bs.stops[..bs.lanes]
-                    .iter()
-                    .map(|s| s.map(|s| (s.fault, s.step)))
-            })
+            .flat_map(|bs| (0..bs.lanes).map(|l| bs.stop(l).map(|s| (s.fault, s.step))))
             .collect()
     }
 
@@ -212,7 +208,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         for bs in &self.blocks {
             let m = bs.monitor.as_ref()?;
             for lane in 0..bs.lanes {
-                match &bs.stops[lane] {
+                match bs.stop(lane) {
                     None => {
                         de.push(m.max_de[lane]);
                         dh.push(m.max_dh[lane]);
@@ -234,7 +230,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
             for lane in 0..bs.lanes {
                 v.extend(bs.block.lane(lane));
                 v.extend(bs.block.lane_comp(lane));
-                match &bs.stops[lane] {
+                match bs.stop(lane) {
                     None => v.extend(std::iter::repeat_n(0.0, 4 + 2 * N)),
                     Some(s) => {
                         v.push(fault_code(s.fault));
@@ -274,7 +270,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
                 let arr = |o: usize| -> [f64; N] { std::array::from_fn(|k| r[o + k]) };
                 bs.block.set_lane(lane, &arr(0), &arr(N));
                 let t = 2 * N;
-                bs.stops[lane] = match r[t] {
+                let stop = match r[t] {
                     c if c == 0.0 => None,
                     c => Some(Stop {
                         fault: fault_from_code(c)?,
@@ -285,6 +281,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
                         comp: arr(t + 4 + N),
                     }),
                 };
+                bs.set_stop(lane, stop);
                 let m0 = t + 4 + 2 * N;
                 if let Some(m) = bs.monitor.as_mut() {
                     m.e0[lane] = r[m0];
