@@ -15,7 +15,9 @@ from .analytic import Elements, elements, kepler_period, orbit_radius, areal_vel
 from .analytic import state_from_elements
 from .checkpoint import CheckpointError, resume
 from .simulation import Simulation, Trajectory, integrate
+from .analytic import ConicalPendulum, conical_pendulum, pendulum_period, small_angle_period
 from .systems import Kepler, System
+from .systems import RadialKepler, SimplePendulum, SphericalPendulum, TwoBody
 
 try:
     __version__ = version("keplerfast")
@@ -37,18 +39,26 @@ def __getattr__(name: str) -> object:
 
 __all__ = [
     "CheckpointError",
+    "ConicalPendulum",
     "Elements",
     "Kepler",
+    "RadialKepler",
+    "SimplePendulum",
     "Simulation",
+    "SphericalPendulum",
     "System",
     "Trajectory",
+    "TwoBody",
     "areal_velocity",
+    "conical_pendulum",
     "elements",
     "integrate",
     "kepler_period",
     "orbit_radius",
+    "pendulum_period",
     "propagate_kepler",
     "resume",
     "simd_level",
+    "small_angle_period",
     "state_from_elements",
 ]

@@ -4,6 +4,7 @@ propagator every integrator is checked against."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -93,13 +94,14 @@ def elements(gm: float, y: ArrayLike) -> Elements:
 
 def orbit_radius(ell: ArrayLike, e: ArrayLike, phi: ArrayLike) -> FloatArray:
     """The orbit equation r = ℓ / (1 + e cos φ), φ measured from pericentre."""
-    return np.asarray(ell, dtype=float) / (1.0 + np.asarray(e, dtype=float) * np.cos(np.asarray(phi, dtype=float)))
+    ell_, e_, phi_ = (check.float_array(n, v) for n, v in (("ell", ell), ("e", e), ("phi", phi)))
+    return ell_ / (1.0 + e_ * np.cos(phi_))
 
 
 def kepler_period(gm: float, a: ArrayLike) -> FloatArray:
     """Kepler's third law, T = 2π √(a³/GM) (NaN for a ≤ 0, an unbound orbit)."""
     gm = check.positive("gm", gm)
-    a = np.asarray(a, dtype=float)
+    a = check.float_array("a", a)
     with np.errstate(invalid="ignore"):
         return np.where(a > 0, 2 * np.pi * np.sqrt(np.abs(a) ** 3 / gm), np.nan)
 
@@ -123,6 +125,14 @@ def propagate_kepler(gm: float, y0: ArrayLike, t: ArrayLike) -> FloatArray:
     batch = s.shape[:-1]
     flat = s.reshape(-1, 6)
     tt = np.ascontiguousarray(np.atleast_1d(times))
+    need = flat.shape[0] * tt.size * 6 * 8
+    limit = check.physical_memory_bytes() // 2
+    if need > limit:
+        raise ValueError(
+            f"the requested output needs {need:,} bytes ({flat.shape[0]} states x {tt.size} times x 6 "
+            f"values) but the limit is {limit:,} bytes (half the physical memory); propagate fewer "
+            f"states or times per call"
+        )
     out, failed = _core.propagate_kepler(gm, flat, tt)
     if failed:
         raise ValueError(f"y0: the Kepler solver did not converge for {failed} of the states (r = 0?)")
@@ -187,3 +197,73 @@ def state_from_elements(
     position = plane[..., 0:1] * p_hat + plane[..., 1:2] * q_hat
     velocity = plane[..., 2:3] * p_hat + plane[..., 3:4] * q_hat
     return np.concatenate([position, velocity], axis=-1)
+
+
+# --- The pendulums ------------------------------------------------------------------
+
+
+def _positive_values(name: str, value: ArrayLike) -> FloatArray:
+    arr = check.float_array(name, value)
+    if not np.all(np.isfinite(arr) & (arr > 0.0)):
+        raise ValueError(f"{name}: every value must be finite and positive, got {value!r}")
+    return arr
+
+
+def _ellipk(k_complement: FloatArray) -> FloatArray:
+    """The complete elliptic integral of the first kind K(k) from k' = √(1 − k²), by
+    the arithmetic–geometric mean: K = π / (2 AGM(1, k')). Taking k' (not k) keeps
+    full precision as k → 1, where 1 − k² would cancel."""
+    a = np.ones_like(k_complement)
+    b = np.array(k_complement, dtype=np.float64)
+    # The AGM converges quadratically: a dozen rounds reach k' = 1e-300.
+    for _ in range(16):
+        if np.all(np.abs(a - b) <= 4.0 * np.finfo(np.float64).eps * a):
+            break
+        a, b = 0.5 * (a + b), np.sqrt(a * b)
+    return np.pi / (a + b)
+
+
+def pendulum_period(length: ArrayLike, g: ArrayLike, amplitude: ArrayLike) -> FloatArray:
+    """The exact period of a simple pendulum swinging to `amplitude` (radians, from
+    the bottom; 0 ≤ amplitude < π): T = 4 √(l/g) K(sin(amplitude/2)). Vectorised over
+    broadcast arguments. At or above π the pendulum goes over the top (or balances
+    there) and has no swing period: ValueError."""
+    l = _positive_values("length", length)
+    gg = _positive_values("g", g)
+    amp = check.float_array("amplitude", amplitude)
+    if not np.all(np.isfinite(amp) & (amp >= 0.0)):
+        raise ValueError(f"amplitude: every value must be finite and >= 0 (radians), got {amplitude!r}")
+    if np.any(amp >= np.pi):
+        raise ValueError(
+            f"amplitude: must be below pi (at or above pi the pendulum does not swing back), got {amplitude!r}"
+        )
+    return 4.0 * np.sqrt(l / gg) * _ellipk(np.cos(0.5 * amp))
+
+
+def small_angle_period(length: ArrayLike, g: ArrayLike) -> FloatArray:
+    """The small-oscillation period of a simple pendulum, T = 2π √(l/g)."""
+    return 2.0 * np.pi * np.sqrt(_positive_values("length", length) / _positive_values("g", g))
+
+
+class ConicalPendulum(NamedTuple):
+    """The circular motion of a spherical pendulum at the effective-potential minimum
+    θ0: its conserved p_φ, its rate φ̇ and its period."""
+
+    p_phi: FloatArray
+    phi_dot: FloatArray
+    period: FloatArray
+
+
+def conical_pendulum(length: ArrayLike, g: ArrayLike, theta0: ArrayLike, mass: ArrayLike = 1.0) -> ConicalPendulum:
+    """The seed's circular (conical) motion of a spherical pendulum at polar angle θ0
+    (0 < θ0 < π/2): p_φ² cos θ0 = m² g l³ sin⁴θ0, φ̇ = p_φ/(m l² sin²θ0) = √(g/(l cos θ0))
+    and period 2π √(l cos θ0/g). Vectorised over broadcast arguments."""
+    l = _positive_values("length", length)
+    gg = _positive_values("g", g)
+    m = _positive_values("mass", mass)
+    th = check.float_array("theta0", theta0)
+    if not np.all(np.isfinite(th) & (th > 0.0) & (th < 0.5 * np.pi)):
+        raise ValueError(f"theta0: every value must lie strictly between 0 and pi/2, got {theta0!r}")
+    cos0 = np.cos(th)
+    p_phi = m * np.sin(th) ** 2 * np.sqrt(gg * l**3 / cos0)
+    return ConicalPendulum(p_phi=p_phi, phi_dot=np.sqrt(gg / (l * cos0)), period=2.0 * np.pi * np.sqrt(l * cos0 / gg))

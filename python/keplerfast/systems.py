@@ -61,6 +61,10 @@ class Kepler(System):
     """The relative coordinate of the two-body problem, r = r1 − r2, per unit reduced
     mass: H = ½|v|² − GM/|r|. State `[x, y, z, vx, vy, vz]`; `gm` = G(m1 + m2).
 
+    `c`: the speed of light, for the seed's relativistic correction: the effective
+    potential gains −GM h²/(c² r³), h the orbit's angular momentum from its initial
+    state, so a = −GM r/r³ (1 + 3h²/(c² r²)). None is Newtonian.
+
     `collision_radius`: an orbit whose separation falls to it (or to zero) stops with
     status "collision".
     """
@@ -193,11 +197,16 @@ class RadialKepler(System):
 class TwoBody(System):
     """Two point masses under their mutual gravity, in an inertial frame:
     L = ½ m1 |ṙ1|² + ½ m2 |ṙ2|² + G m1 m2 / |r1 − r2|.
-    State `[x1, y1, z1, x2, y2, z2, vx1, vy1, vz1, vx2, vy2, vz2]`."""
+    State `[x1, y1, z1, x2, y2, z2, vx1, vy1, vz1, vx2, vy2, vz2]`.
+
+    `collision_radius`: a pair whose separation falls to it (or to zero) stops with
+    status "collision"; `reduced()` keeps it.
+    """
 
     m1: float
     m2: float
     G: float = 1.0
+    collision_radius: float = 0.0
 
     name: ClassVar[str] = "TwoBody"
     dim: ClassVar[int] = 12
@@ -206,6 +215,7 @@ class TwoBody(System):
         object.__setattr__(self, "m1", check.positive("m1", self.m1))
         object.__setattr__(self, "m2", check.positive("m2", self.m2))
         object.__setattr__(self, "G", check.positive("G", self.G))
+        object.__setattr__(self, "collision_radius", check.non_negative("collision_radius", self.collision_radius))
 
     @property
     def total_mass(self) -> float:
@@ -219,7 +229,7 @@ class TwoBody(System):
 
     def reduced(self) -> Kepler:
         """The equivalent one-body problem of r = r1 − r2: Kepler(gm = G M)."""
-        return Kepler(gm=self.G * self.total_mass)
+        return Kepler(gm=self.G * self.total_mass, collision_radius=self.collision_radius)
 
     def momentum(self, y: ArrayLike) -> FloatArray:
         """The total momentum m1 v1 + m2 v2, shape `(..., 3)`."""

@@ -97,11 +97,12 @@ impl SystemSpec {
                 positive(params, "gm")?,
                 optional_positive(params, "c")?,
             ))),
-            "TwoBody" => Ok(SystemSpec::TwoBody(TwoBody::new(
-                positive(params, "m1")?,
-                positive(params, "m2")?,
-                positive(params, "G")?,
-            ))),
+            "TwoBody" => Ok(SystemSpec::TwoBody(TwoBody {
+                m1: positive(params, "m1")?,
+                m2: positive(params, "m2")?,
+                g: positive(params, "G")?,
+                collision_radius: non_negative(params, "collision_radius")?,
+            })),
             _ => Err(invalid(format!("system: unknown system {name:?}"))),
         }
     }

@@ -5,7 +5,7 @@
 //! exactly where a planar swing passes. So the engine integrates on the constraint
 //! sphere in Cartesian coordinates, internal state [x, y, z, vx, vy, vz, φ]:
 //! - drift, the exact flow of T = ½ m |v|²: the geodesic flow, a rotation of r and v in
-//!   their common plane by the angle α = |v| h / l;
+//!   their common plane by the angle α = |v| h / |r| (|r| = l up to round-off);
 //! - kick, the exact flow of V = m g z with the position fixed: v += h a, where a is the
 //!   gravity acceleration projected on the tangent plane at r.
 //!
@@ -39,12 +39,14 @@ impl SphericalPendulum {
     }
 }
 
-/// `d` reduced to (−π, π], for a `d` in (−3π, 3π).
+/// An angle difference `d` in (−3π, 3π) reduced to [−π, π]. A difference of exactly
+/// ±π (a planar swing crossing the pole) is kept as it comes, so that a crossing back,
+/// whose raw difference has the opposite sign, undoes it rather than adding 2π.
 #[inline(always)]
 fn wrap(d: f64) -> f64 {
     if d > PI {
         d - TAU
-    } else if d <= -PI {
+    } else if d < -PI {
         d + TAU
     } else {
         d
@@ -121,12 +123,14 @@ impl SplitHamiltonian<7> for SphericalPendulum {
 
     #[inline(always)]
     fn drift<U: Update, const L: usize>(&self, b: &mut Block<7, L>, h: f64) {
-        let inv_l2 = 1.0 / (self.length * self.length);
         for l in 0..L {
             let r: [f64; 3] = std::array::from_fn(|i| b.s[i][l]);
             let v: [f64; 3] = std::array::from_fn(|i| b.s[3 + i][l]);
             let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-            let omega2 = v2 * inv_l2;
+            // The angular rate at the bob's actual radius, not at l: then the drift is an
+            // exact rotation, which keeps |r| where round-off left it. With l, a radius
+            // off by ε would be mixed into the velocity and grow step by step.
+            let omega2 = v2 / (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
             let alpha = omega2.sqrt() * h;
             // r' = r cos α + v sin α/ω, v' = v cos α − r ω sin α, as increments:
             // cos α − 1 = −2 sin²(α/2) keeps the small rotations of small steps exact.
@@ -230,6 +234,20 @@ mod tests {
                 assert!((back[k] - y[k]).abs() < 1e-12, "{y:?} -> {back:?}");
             }
         }
+    }
+
+    #[test]
+    fn near_polar_motion_stays_on_the_sphere() {
+        // Tiny p_φ: the bob passes within ~1e-9 l of the pole twice a period. The drift
+        // must not feed a radius error back into the velocity (it once grew tenfold per
+        // few thousand steps).
+        let p = SphericalPendulum::new(1.5, 9.81, 2.0);
+        let (states, _) = run(&p, [1.0, 0.0, 0.0, 1e-9], 1e-3, 100_000);
+        let worst = states
+            .iter()
+            .map(|s| ((s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt() - 1.5).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-13, "|r| strayed from l by {worst}");
     }
 
     #[test]

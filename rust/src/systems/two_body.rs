@@ -13,11 +13,19 @@ pub struct TwoBody {
     pub m1: f64,
     pub m2: f64,
     pub g: f64,
+    /// A pair whose separation falls to this distance (or to zero) stops with
+    /// `Fault::Collision`.
+    pub collision_radius: f64,
 }
 
 impl TwoBody {
     pub fn new(m1: f64, m2: f64, g: f64) -> Self {
-        TwoBody { m1, m2, g }
+        TwoBody {
+            m1,
+            m2,
+            g,
+            collision_radius: 0.0,
+        }
     }
 }
 
@@ -103,8 +111,9 @@ impl SplitHamiltonian<12> for TwoBody {
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {
         let d = [s[0] - s[3], s[1] - s[4], s[2] - s[5]];
         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let rc2 = self.collision_radius * self.collision_radius;
         // A collision first: at r = 0 the force is 0/0 and the state turns NaN too.
-        if r2 <= 0.0 || closest <= 0.0 {
+        if r2 <= rc2 || closest <= rc2 {
             Some(Fault::Collision)
         } else if non_finite(s) {
             Some(Fault::NonFinite)
