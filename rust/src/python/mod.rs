@@ -21,6 +21,20 @@ fn to_py_err(e: Error) -> PyErr {
     }
 }
 
+/// A zeroed output buffer of `len` values, or MemoryError (never an allocation abort).
+fn zeroed(len: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
+    let mut v = Vec::new();
+    match len {
+        Some(len) if v.try_reserve_exact(len).is_ok() => {
+            v.resize(len, 0.0);
+            Ok(v)
+        }
+        _ => Err(pyo3::exceptions::PyMemoryError::new_err(format!(
+            "{what}: cannot allocate the output ({len:?} values)"
+        ))),
+    }
+}
+
 fn spec(system: &str, params: Vec<(String, f64)>) -> PyResult<SystemSpec> {
     SystemSpec::parse(system, &params).map_err(to_py_err)
 }
@@ -51,10 +65,11 @@ impl PyEngine {
     ) -> PyResult<Self> {
         let spec = spec(system, params)?;
         let y = contiguous(y0.as_slice(), "y0")?;
-        if y0.shape()[1] != spec.public_dim() {
+        let dim = spec.state_dim(method);
+        if y0.shape()[1] != dim {
             return Err(PyValueError::new_err(format!(
                 "y0: the last axis must have {} values, found {}",
-                spec.public_dim(),
+                dim,
                 y0.shape()[1]
             )));
         }
@@ -110,15 +125,21 @@ impl PyEngine {
         PyArray1::from_vec(py, v).reshape([self.inner.len(), self.inner.public_dim()])
     }
 
-    /// Per orbit: `None`, or `(reason, steps completed before it stopped)`.
-    fn statuses(&self) -> Vec<Option<(&'static str, u64)>> {
-        self.inner
+    /// Per orbit: a status code (an index into `STATUS_NAMES`; 0 is "ok") and the steps
+    /// it completed (`steps_done` while it runs).
+    fn statuses<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<u8>>, Bound<'py, PyArray1<u64>>) {
+        let done = self.inner.steps_done();
+        let (codes, steps): (Vec<u8>, Vec<u64>) = self
+            .inner
             .statuses()
             .into_iter()
-            .map(|s| s.map(|(f, step)| (f.name(), step)))
-            .collect()
+            .map(|s| s.map_or((0, done), |(f, step)| (f.code(), step)))
+            .unzip();
+        (PyArray1::from_vec(py, codes), PyArray1::from_vec(py, steps))
     }
-
     /// Per orbit running maxima `(energy, angular momentum)`, or None when unmonitored.
     fn monitor<'py>(
         &self,
@@ -184,7 +205,7 @@ fn propagate_kepler<'py>(
         contiguous(y0.as_slice(), "y0")?,
         contiguous(t.as_slice(), "t")?,
     );
-    let mut out = vec![0.0; n * k * 6];
+    let mut out = zeroed(n.checked_mul(k).and_then(|nk| nk.checked_mul(6)), "propagate_kepler")?;
     let failed = py.detach(|| crate::analytic::propagate_batch(gm, ys, ts, &mut out));
     Ok((PyArray1::from_vec(py, out).reshape([n, k, 6])?, failed))
 }
@@ -213,6 +234,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(propagate_kepler, m)?)?;
     m.add_function(wrap_pyfunction!(simd_level, m)?)?;
     m.add("LANES", engine::LANES)?;
+    m.add("STATUS_NAMES", crate::systems::Fault::STATUS_NAMES.to_vec())?;
     m.add("CHECK_INTERVAL", engine::kernel::CHECK_INTERVAL)?;
     Ok(())
 }

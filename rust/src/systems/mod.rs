@@ -5,7 +5,9 @@
 //! the end of one stage and the kick at the start of the next.
 
 pub mod kepler;
+pub mod kepler_logh;
 pub mod kepler_relativistic;
+pub mod kepler_wh;
 pub mod radial_kepler;
 pub mod simple_pendulum;
 pub mod spherical_pendulum;
@@ -14,7 +16,9 @@ pub mod two_body;
 use crate::lanes::{Block, Lanes, Update};
 
 pub use kepler::Kepler;
+pub use kepler_logh::KeplerLogH;
 pub use kepler_relativistic::KeplerRelativistic;
+pub use kepler_wh::KeplerWisdomHolman;
 pub use radial_kepler::RadialKepler;
 pub use simple_pendulum::SimplePendulum;
 pub use spherical_pendulum::SphericalPendulum;
@@ -30,6 +34,17 @@ pub enum Fault {
 }
 
 impl Fault {
+    /// Every status an orbit can have, by code: 0 is "ok", then each fault.
+    pub const STATUS_NAMES: [&'static str; 3] = ["ok", "collision", "non-finite"];
+
+    /// This fault's index in `STATUS_NAMES`.
+    pub fn code(self) -> u8 {
+        match self {
+            Fault::Collision => 1,
+            Fault::NonFinite => 2,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Fault::Collision => "collision",
