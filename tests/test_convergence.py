@@ -26,7 +26,12 @@ ORDERS = [
 ]
 
 # Methods whose order is measured in their own test module (name: module).
-ORDER_TESTED_ELSEWHERE: set[str] = set()
+ORDER_TESTED_ELSEWHERE: set[str] = {
+    # test_long_horizon.py: "kepler" is exact (no order); the Wisdom–Holman family's
+    # order is in the perturbation (Kepler with c); the logh family's step is in a
+    # transformed time.
+    "kepler", "wh", "wh4", "wh6", "logh", "logh4",
+}
 
 orbits = st.fixed_dictionaries(
     {

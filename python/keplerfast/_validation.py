@@ -39,13 +39,19 @@ def non_negative(name: str, value: Any) -> float:
     return v
 
 
-def count(name: str, value: Any, minimum: int = 0) -> int:
-    """A whole number >= minimum (numpy integers welcome, floats and bools not)."""
+#: The largest count the core takes (its step counters are 64-bit).
+MAX_COUNT = 2**63 - 1
+
+
+def count(name: str, value: Any, minimum: int = 0, maximum: int = MAX_COUNT) -> int:
+    """A whole number in [minimum, maximum] (numpy integers welcome, floats and bools not)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name}: expected an integer, got {value!r} ({type(value).__name__})")
     v = int(value)
     if v < minimum:
         raise ValueError(f"{name}: must be an integer >= {minimum}, got {v}")
+    if v > maximum:
+        raise ValueError(f"{name}: must be an integer <= {maximum}, got {v}")
     return v
 
 

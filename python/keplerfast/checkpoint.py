@@ -17,14 +17,16 @@ of the directory, so a crash at any moment leaves the old checkpoint or the new 
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import os
+import secrets
 import struct
-import tempfile
 import warnings
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO, Iterator
 
 import numpy as np
 
@@ -70,35 +72,49 @@ def write_file(path: str | os.PathLike[str], meta: dict[str, Any], arrays: dict[
     """Writes `meta` (JSON-able) and `arrays` atomically to `path`."""
     target = _path("path", path)
     layout = {}
-    blobs = []
+    blobs: list[bytes | memoryview] = []
     offset = 0
     for name, arr in arrays.items():
-        a = np.ascontiguousarray(arr)
-        dtype = a.dtype.newbyteorder("<").str
+        dtype = np.asarray(arr).dtype.newbyteorder("<").str
         if dtype not in _DTYPES:
-            raise TypeError(f"checkpoint array {name}: unsupported dtype {a.dtype}")
-        raw = a.astype(dtype, copy=False).tobytes()
+            raise TypeError(f"checkpoint array {name}: unsupported dtype {np.asarray(arr).dtype}")
+        a = np.ascontiguousarray(arr, dtype=dtype)
         layout[name] = {"dtype": dtype, "shape": list(a.shape), "offset": offset}
-        blobs.append(raw)
-        offset += len(raw)
+        # The array's own bytes, not a copy: a run's saved states can be large.
+        blobs.append(a.reshape(-1).data.cast("B"))
+        offset += a.nbytes
     text = json.dumps({**meta, "arrays": layout}, allow_nan=True).encode()
-    payload = b"".join([_LENGTH.pack(len(text)), text, *blobs])
-    header = _MAGIC + _HEADER.pack(FORMAT_VERSION, len(payload), hashlib.sha256(payload).digest())
+    parts: list[bytes | memoryview] = [_LENGTH.pack(len(text)), text, *blobs]
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(part)
+    header = _MAGIC + _HEADER.pack(FORMAT_VERSION, sum(len(p) for p in parts), digest.digest())
 
-    directory = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    with atomic_file(target) as f:
+        f.write(header)
+        for part in parts:
+            f.write(part)
+
+
+@contextmanager
+def atomic_file(path: Path) -> Iterator[BinaryIO]:
+    """A file to write `path` through: a temporary file in the same directory that
+    replaces `path` only once complete and on disk (then the directory entry is synced
+    too), so a crash at any moment leaves the old file or the new one."""
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    # os.open with 0o666 honours the umask, as a plain open() would.
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(header)
-            f.write(payload)
+            yield f
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, target)
+        os.replace(tmp, path)
     except BaseException:
-        # Includes KeyboardInterrupt: the previous checkpoint stays, the half-written one goes.
-        Path(tmp).unlink(missing_ok=True)
+        # Includes KeyboardInterrupt: the previous file stays, the half-written one goes.
+        tmp.unlink(missing_ok=True)
         raise
-    dir_fd = os.open(directory, os.O_RDONLY)
+    dir_fd = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(dir_fd)
     finally:
@@ -111,9 +127,7 @@ def read_file(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, n
     source = _path("path", path)
     data = source.read_bytes()
     head = len(_MAGIC) + _HEADER.size
-    if len(data) < head and _MAGIC.startswith(data[: len(_MAGIC)]):
-        raise CheckpointError(f"{source}: truncated checkpoint ({len(data)} bytes, shorter than its header)")
-    if not data.startswith(_MAGIC):
+    if not data.startswith(_MAGIC) and not _MAGIC.startswith(data):
         raise CheckpointError(f"{source}: not a keplerfast checkpoint (no checkpoint signature at the start)")
     if len(data) < head:
         raise CheckpointError(f"{source}: truncated checkpoint ({len(data)} bytes, shorter than its header)")
@@ -136,6 +150,8 @@ def read_file(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, n
         for name, spec in meta.pop("arrays").items():
             dtype = _DTYPES[spec["dtype"]]
             shape = tuple(int(s) for s in spec["shape"])
+            if any(s < 0 for s in shape):
+                raise ValueError(f"array {name} has a negative extent")
             count = int(np.prod(shape, dtype=np.int64))
             start = int(spec["offset"])
             if start < 0 or start + count * dtype.itemsize > len(blob):
@@ -161,16 +177,16 @@ def _describe(sim: "Simulation") -> tuple[dict[str, Any], dict[str, np.ndarray]]
         "batch_shape": list(sim.batch_shape),
         "steps_done": sim.steps_done,
     }
-    # The engine is rebuilt from the same initial states, so anything it derives from
-    # them is the same, and then `restore` puts back every bit of its state.
-    return meta, {"y0": sim._y0, "snapshot": sim._engine.snapshot()}
+    # `load` builds an engine of the same settings from the current states (finite
+    # ones, also for stopped orbits), then `restore` puts back every bit of its state.
+    return meta, {"states": sim.state.reshape(-1, sim.system.dim), "snapshot": sim._engine.snapshot()}
 
 
 def _rebuild(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> "Simulation":
     from .simulation import Simulation
 
     sim_meta = meta.get("simulation")
-    if not isinstance(sim_meta, dict) or "y0" not in arrays or "snapshot" not in arrays:
+    if not isinstance(sim_meta, dict) or "states" not in arrays or "snapshot" not in arrays:
         raise CheckpointError(f"{source}: the checkpoint holds no simulation")
     if sim_meta.get("keplerfast") != _version():
         warnings.warn(
@@ -182,10 +198,9 @@ def _rebuild(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) 
     try:
         system = _catalog.from_record(sim_meta["system"])
         batch = tuple(int(s) for s in sim_meta["batch_shape"])
-        y0 = arrays["y0"].reshape(batch + (system.dim,))
         sim = Simulation(
             system,
-            y0,
+            arrays["states"].reshape(batch + (system.dim,)),
             sim_meta["dt"],
             sim_meta["method"],
             compensated=sim_meta["compensated"],
@@ -262,10 +277,13 @@ def resume(path: str | os.PathLike[str], *, progress: bool = False, threads: int
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{source}: the checkpoint does not describe a run ({exc})") from None
     rows = _saved_rows(sim.steps_done, save_every)
-    if sim.steps_done > steps or saved.shape != (sim.n, rows, sim.system.dim):
+    if sim.steps_done > steps or saved.shape != (sim.n, rows, sim._engine_dim):
         raise CheckpointError(
             f"{source}: the saved states {saved.shape} do not match a run at step {sim.steps_done} of {steps}"
         )
-    out = np.empty((sim.n, n_saved(steps, save_every), sim.system.dim))
+    out = np.empty((sim.n, n_saved(steps, save_every), sim._engine_dim))
     out[:, :rows] = saved
+    # A crash while writing a checkpoint leaves its temporary file behind.
+    for stale in source.parent.glob(f".{glob.escape(source.name)}.*.tmp"):
+        stale.unlink(missing_ok=True)
     return _run(sim, steps, save_every, out, _threads(run_threads), progress, writer)

@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from . import _validation as check
+from .checkpoint import RunCheckpoint, load_simulation, save_simulation
 from .systems import System
-
-if TYPE_CHECKING:
-    from .checkpoint import RunCheckpoint
 
 FloatArray = NDArray[np.float64]
 
@@ -23,6 +21,12 @@ FloatArray = NDArray[np.float64]
 #: orbit-steps, so that a progress bar and Ctrl-C get a look-in while the per-call
 #: overhead stays far under 1%. Where the calls fall never changes a result.
 _MIN_CHUNK_WORK = 1 << 22
+
+#: Time-transformed methods: `dt` is a step in a fictitious time, and the physical time
+#: t is one more coordinate of the engine's state, after the system's own. `Simulation`
+#: appends t = 0 to every initial state and splits t off again, so `Simulation.t` and
+#: `Trajectory.t` have the batch shape (one time per orbit) for these methods.
+TIME_TRANSFORMED_METHODS = frozenset({"logh", "logh4"})
 
 
 def _method(system: System, method: Any) -> str:
@@ -41,7 +45,14 @@ def _system(system: Any) -> System:
 
 
 def _threads(threads: Any) -> int | None:
-    return None if threads is None else check.count("threads", threads, minimum=1)
+    if threads is None:
+        return None
+    # Results never depend on the thread count, so an absurd one is capped (the core
+    # caps it further), never an overflow or a million threads.
+    return min(check.count("threads", threads, minimum=1), _MAX_THREADS)
+
+
+_MAX_THREADS = 1 << 16
 
 
 class Simulation:
@@ -71,12 +82,14 @@ class Simulation:
         self.batch_shape: tuple[int, ...] = y.shape[:-1]
         self.compensated = bool(compensated)
         self.monitor = bool(monitor)
-        # Kept for checkpoints: the engine is rebuilt from these before its state is restored.
-        self._y0 = y.reshape(-1, self.system.dim)
+        self.time_transformed = self.method in TIME_TRANSFORMED_METHODS
+        flat = y.reshape(-1, self.system.dim)
+        if self.time_transformed:
+            flat = np.concatenate([flat, np.zeros((flat.shape[0], 1))], axis=1)
         self._engine = _core.Engine(
             self.system._core_system,
             self.system._params(),
-            self._y0,
+            flat,
             self.dt,
             self.method,
             self.compensated,
@@ -93,25 +106,36 @@ class Simulation:
         return int(self._engine.steps_done)
 
     @property
-    def t(self) -> float:
-        """The time reached, steps_done × dt (exact product, no accumulated sum)."""
-        return self.steps_done * self.dt
+    def _engine_dim(self) -> int:
+        """Values per state in the engine: the system's dim, plus t when time-transformed."""
+        return int(self._engine.dim)
+
+    @property
+    def t(self) -> float | FloatArray:
+        """The time reached, steps_done × dt (exact product, no accumulated sum); for a
+        time-transformed method, each orbit's physical time, of the batch shape (a float
+        for a lone state)."""
+        if not self.time_transformed:
+            return self.steps_done * self.dt
+        t = self._engine.states()[:, -1]
+        return float(t[0]) if self.batch_shape == () else t.reshape(self.batch_shape)
 
     @property
     def state(self) -> FloatArray:
         """The current states, shape `(..., dim)` (a stopped orbit: its last regular state)."""
-        return self._engine.states().reshape(self.batch_shape + (self.system.dim,))
+        states = self._engine.states()[:, : self.system.dim]
+        return np.ascontiguousarray(states).reshape(self.batch_shape + (self.system.dim,))
 
     @property
     def status(self) -> str | NDArray[np.str_]:
         """"ok" or why each orbit stopped ("collision", "non-finite")."""
-        s = np.array([("ok" if st is None else st[0]) for st in self._engine.statuses()])
+        s = np.array(_core.STATUS_NAMES)[self._engine.statuses()[0]]
         return str(s[0]) if self.batch_shape == () else s.reshape(self.batch_shape)
 
     @property
     def stop_step(self) -> int | NDArray[np.int64]:
         """The steps each orbit completed before it stopped (steps_done while "ok")."""
-        s = np.array([(self.steps_done if st is None else st[1]) for st in self._engine.statuses()], dtype=np.int64)
+        s = self._engine.statuses()[1].astype(np.int64)
         return int(s[0]) if self.batch_shape == () else s.reshape(self.batch_shape)
 
     def monitored(self) -> tuple[FloatArray, FloatArray] | None:
@@ -126,8 +150,15 @@ class Simulation:
     def step(self, n: int = 1, *, threads: int | None = None) -> "Simulation":
         """Advance every state by n steps."""
         steps = check.count("n", n)
-        empty = np.empty((self.n, 0, self.system.dim))
-        self._engine.advance(steps, 0, empty, 0, _threads(threads))
+        threads = _threads(threads)
+        try:
+            empty = np.empty((self.n, 0, self._engine_dim))
+            self._engine.advance(steps, 0, empty, 0, threads)
+        except RuntimeError as exc:  # PyO3's "Already mutably borrowed"
+            raise RuntimeError(
+                "Simulation.step: this Simulation is being stepped or read by another thread; "
+                "step one Simulation from one thread at a time"
+            ) from exc
         return self
 
     def _advance_saving(self, steps: int, save_every: int, out: FloatArray, row: int, threads: int | None) -> None:
@@ -135,8 +166,6 @@ class Simulation:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Writes a checkpoint to `path` atomically (see `keplerfast.checkpoint`)."""
-        from .checkpoint import save_simulation
-
         save_simulation(self, path)
 
     @classmethod
@@ -144,8 +173,6 @@ class Simulation:
         """The Simulation checkpointed at `path`; stepping it on gives bit for bit what
         the saved one would have. Raises CheckpointError (a ValueError) for a truncated,
         corrupted, foreign or other-version file."""
-        from .checkpoint import load_simulation
-
         return load_simulation(path)
 
     def __repr__(self) -> str:
@@ -157,8 +184,9 @@ class Simulation:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Saved states of an integration. `y` is `(..., n_saved, dim)`, `t` `(n_saved,)`,
-    `final` `(..., dim)`, `status` a str (lone state) or an array of the batch shape."""
+    """Saved states of an integration. `y` is `(..., n_saved, dim)`, `t` `(n_saved,)`
+    (for a time-transformed method `(..., n_saved)`: each orbit's physical time), `final`
+    `(..., dim)`, `status` a str (lone state) or an array of the batch shape."""
 
     system: System
     method: str
@@ -198,6 +226,14 @@ def n_saved(steps: int, save_every: int | None) -> int:
     return steps // save_every + 1 + (1 if steps % save_every else 0)
 
 
+def saved_steps(steps: int, save_every: int | None) -> np.ndarray:
+    """The step numbers of the states `integrate` keeps (t = these × dt)."""
+    if save_every is None:
+        return np.array([0, steps])
+    index = np.arange(steps // save_every + 1) * save_every
+    return index if steps % save_every == 0 else np.append(index, steps)
+
+
 def integrate(
     system: System,
     y0: ArrayLike,
@@ -228,7 +264,7 @@ def integrate(
     k = None if save_every is None else check.count("save_every", save_every, minimum=1)
     threads = _threads(threads)
     rows = n_saved(steps, k)
-    dim = sim.system.dim
+    dim = sim._engine_dim
     need = sim.n * rows * dim * 8
     limit = check.physical_memory_bytes() // 2 if max_output_bytes is None else check.count("max_output_bytes", max_output_bytes)
     if need > limit:
@@ -239,7 +275,7 @@ def integrate(
         )
     writer = _checkpoint_writer(checkpoint, checkpoint_every, steps, k, threads)
     out = np.empty((sim.n, rows, dim))
-    out[:, 0] = sim.state.reshape(-1, dim)
+    out[:, 0] = sim._engine.states()
     if writer is not None:
         # At once, so a bad path fails before any work and an early crash is resumable.
         writer.write(sim, out)
@@ -248,15 +284,13 @@ def integrate(
 
 def _checkpoint_writer(
     checkpoint: Any, checkpoint_every: Any, steps: int, k: int | None, threads: int | None
-) -> "RunCheckpoint | None":
+) -> RunCheckpoint | None:
     if checkpoint is None:
         if checkpoint_every is not None:
             raise ValueError("checkpoint_every: given without checkpoint=path")
         return None
     if checkpoint_every is None:
         raise ValueError("checkpoint_every: required with checkpoint=path (an integer >= 1)")
-    from .checkpoint import RunCheckpoint
-
     return RunCheckpoint(checkpoint, checkpoint_every, {"steps": steps, "save_every": k, "threads": threads})
 
 
@@ -267,34 +301,31 @@ def _run(
     out: FloatArray,
     threads: int | None,
     progress: bool,
-    checkpoint: "RunCheckpoint | None" = None,
+    checkpoint: RunCheckpoint | None = None,
 ) -> Trajectory:
     """Drives `sim` (fresh, or resumed from a checkpoint) to `steps`, filling `out`,
     and returns the Trajectory."""
-    dim = sim.system.dim
     interrupted = _drive(sim, steps, k, out, threads, progress, checkpoint)
     done = sim.steps_done
     final = sim.state
     if k is None:
-        out[:, 1] = final.reshape(-1, dim)
-        step_index = np.array([0, done])
-    else:
-        saved = done // k
-        step_index = np.arange(saved + 1) * k
-        if done % k:
-            out[:, saved + 1] = final.reshape(-1, dim)
-            step_index = np.append(step_index, done)
-        out = out[:, : len(step_index)]
+        out[:, 1] = sim._engine.states()
+    elif done % k:
+        out[:, done // k + 1] = sim._engine.states()
+    step_index = saved_steps(done, k)
+    out = out[:, : len(step_index)]
     if done > 0:
         # The last row came from `state`; an orbit that stopped has no state at that time.
         out[np.asarray(sim.stop_step).reshape(-1) < done, -1] = np.nan
     monitored = sim.monitored()
+    rows = out.reshape(sim.batch_shape + out.shape[1:])
+    dim = sim.system.dim
     return Trajectory(
         system=sim.system,
         method=sim.method,
         dt=sim.dt,
-        t=step_index * sim.dt,
-        y=out.reshape(sim.batch_shape + out.shape[1:]),
+        t=rows[..., dim] if sim.time_transformed else step_index * sim.dt,
+        y=rows[..., :dim],
         final=final,
         status=sim.status,
         steps=done,
@@ -312,7 +343,7 @@ def _drive(
     out: FloatArray,
     threads: int | None,
     progress: bool,
-    checkpoint: "RunCheckpoint | None" = None,
+    checkpoint: RunCheckpoint | None = None,
 ) -> bool:
     """Run the engine from its step count to `steps`, in chunks when a progress bar,
     Ctrl-C or checkpoints need them; returns whether Ctrl-C cut the run short (the

@@ -3,11 +3,11 @@
 
 use crate::engine::{build, Engine, Settings};
 use crate::error::{invalid, Error};
-use crate::integrators::{self, Scheme};
+use crate::integrators::{self, compositions, Scheme, Splitting};
 use crate::lanes::Block;
 use crate::systems::{
-    Kepler, KeplerRelativistic, RadialKepler, SimplePendulum, SphericalPendulum, SplitHamiltonian,
-    TwoBody,
+    Kepler, KeplerLogH, KeplerRelativistic, KeplerWisdomHolman, RadialKepler, SimplePendulum,
+    SphericalPendulum, SplitHamiltonian, TwoBody,
 };
 
 /// Named parameters, as the Python layer passes them.
@@ -123,16 +123,61 @@ impl SystemSpec {
     }
 
     pub fn methods(&self) -> Vec<&'static str> {
-        integrators::method_names()
+        let mut names = integrators::method_names();
+        names.extend(self.kepler_split_methods().iter().map(|(_, s)| s.name));
+        names
     }
 
-    fn scheme(&self, method: &str) -> Result<Scheme, Error> {
-        integrators::scheme(method).map_err(|_| {
-            invalid(format!(
-                "method: unknown method {method:?}; valid methods are {}",
-                self.methods().join(", ")
-            ))
-        })
+    /// (gm, c, collision_radius) of the Kepler systems, which have splits of their own.
+    fn kepler_params(&self) -> Option<(f64, Option<f64>, f64)> {
+        match self {
+            SystemSpec::Kepler(k) => Some((k.gm, None, k.collision_radius)),
+            SystemSpec::KeplerRelativistic(k) => Some((k.gm, Some(k.c), k.collision_radius)),
+            _ => None,
+        }
+    }
+
+    /// The methods of the splits only the Kepler systems have.
+    fn kepler_split_methods(&self) -> Vec<(Split, Splitting)> {
+        let Some((_, c, _)) = self.kepler_params() else {
+            return Vec::new();
+        };
+        let wisdom_holman = compositions::kepler_splittings()
+            .into_iter()
+            // The Kepler flow alone ignores the perturbation: it integrates only the
+            // Newtonian problem (exactly).
+            .filter(|s| c.is_none() || s.name != "kepler")
+            .map(|s| (Split::KeplerPerturbation, s));
+        let logh = compositions::logh_splittings()
+            .into_iter()
+            .map(|s| (Split::LogH, s));
+        wisdom_holman.chain(logh).collect()
+    }
+
+    /// The split a method integrates, and its scheme.
+    fn split_and_scheme(&self, method: &str) -> Result<(Split, Scheme), Error> {
+        if let Ok(scheme) = integrators::scheme(method) {
+            return Ok((Split::KineticPotential, scheme));
+        }
+        self.kepler_split_methods()
+            .into_iter()
+            .find(|(_, s)| s.name == method)
+            .map(|(split, s)| (split, Scheme::Splitting(s)))
+            .ok_or_else(|| {
+                invalid(format!(
+                    "method: unknown method {method:?}; valid methods are {}",
+                    self.methods().join(", ")
+                ))
+            })
+    }
+
+    /// Values per state the engine of `method` takes and returns: the public dim, plus
+    /// the physical time for a time-transformed method (see `KeplerLogH`).
+    pub fn state_dim(&self, method: &str) -> usize {
+        match self.split_and_scheme(method) {
+            Ok((Split::LogH, _)) => <KeplerLogH as SplitHamiltonian<9>>::PUBLIC_DIM,
+            _ => self.public_dim(),
+        }
     }
 
     /// An engine for `y` (`n` public states, flattened).
@@ -144,12 +189,22 @@ impl SystemSpec {
         monitor: bool,
         y: &[f64],
     ) -> Result<Box<dyn Engine>, Error> {
+        let (split, scheme) = self.split_and_scheme(method)?;
         let settings = Settings {
-            scheme: self.scheme(method)?,
+            scheme,
             dt,
             compensated,
             monitor,
         };
+        match (split, self.kepler_params()) {
+            (Split::KeplerPerturbation, Some((gm, c, radius))) => {
+                return build(KeplerWisdomHolman::new(gm, c, radius), settings, y)
+            }
+            (Split::LogH, Some((gm, c, radius))) => {
+                return build(KeplerLogH::new(gm, c, radius), settings, y)
+            }
+            _ => {}
+        }
         match self {
             SystemSpec::Kepler(k) => build(*k, settings, y),
             SystemSpec::KeplerRelativistic(k) => build(*k, settings, y),
@@ -171,6 +226,17 @@ impl SystemSpec {
             SystemSpec::TwoBody(t) => invariants_of(t, y, energy, h),
         }
     }
+}
+
+/// Which split of the Hamiltonian a method composes; the method name selects it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Split {
+    /// H = T + V: drift of the kinetic energy, kick of the potential (every system).
+    KineticPotential,
+    /// H = H_Kepler + H_perturbation: exact Kepler drift (`KeplerWisdomHolman`).
+    KeplerPerturbation,
+    /// The logarithmic Hamiltonian in extended phase space (`KeplerLogH`).
+    LogH,
 }
 
 fn invariants_of<S: SplitHamiltonian<N>, const N: usize>(

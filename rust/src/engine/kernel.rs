@@ -131,7 +131,14 @@ fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     for _ in 0..steps {
         match stepper {
             Stepper::Splitting(c) => splitting_step::<S, U, N, L>(sys, c, b, rate),
-            Stepper::Rk4(h) => rk4_step::<S, U, N, L>(sys, b, *h),
+            Stepper::Rk4(h) => {
+                rk4_step::<S, U, N, L>(sys, b, *h);
+                // RK4 evaluates no kick rate, so `closest` would see no step at all and a
+                // plunge through the collision radius between two fault checks would go
+                // unnoticed; evaluate it (into the unused `rate`) at each step's end, as
+                // the splittings do at theirs. The state's bits are untouched.
+                sys.kick_rate(b, rate);
+            }
         }
         if let Some(m) = monitor.as_mut() {
             m.observe(sys, &b.s);

@@ -143,10 +143,18 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         } else {
             (steps / save_every) as usize
         };
-        if row_offset + rows > rows_total || out.len() != self.n * rows_total * dim {
+        let fits = row_offset.checked_add(rows).is_some_and(|end| end <= rows_total)
+            && self.n.checked_mul(rows_total).and_then(|v| v.checked_mul(dim)) == Some(out.len());
+        if !fits {
             return Err(invalid(
                 "advance: the output buffer does not fit the saved states",
             ));
+        }
+        if self.steps_done.checked_add(steps).is_none() {
+            return Err(invalid(format!(
+                "steps: {} more steps would overflow the step count ({} done)",
+                steps, self.steps_done
+            )));
         }
         let (sys, stepper, compensated) = (&self.system, &self.stepper, self.settings.compensated);
         let before = self.steps_done;
@@ -337,6 +345,21 @@ pub fn build<S: SplitHamiltonian<N>, const N: usize>(
     }
     if !y.iter().all(|v| v.is_finite()) {
         return Err(invalid("y0: every state value must be finite"));
+    }
+    // A finite state whose internal form overflows (e.g. h = r² φ̇ of a huge r), or
+    // whose internal form has no public one (φ̇ = h/r² at r = 0), would start as NaN
+    // and never be the "last regular state" a stopped orbit reports.
+    let mut back = vec![0.0; dim];
+    if let Some(i) = y.chunks_exact(dim).position(|row| {
+        let s = system.from_public(row);
+        system.to_public(&s, &mut back);
+        crate::systems::non_finite(&s) || back.iter().any(|v| !v.is_finite())
+    }) {
+        return Err(invalid(format!(
+            "y0: the state at flat index {i} cannot be integrated: in the system's internal \
+             coordinates it overflows or is singular (values too large, or r = 0): {:?}",
+            &y[i * dim..(i + 1) * dim]
+        )));
     }
     if !settings.dt.is_finite() || settings.dt == 0.0 {
         return Err(invalid(format!(

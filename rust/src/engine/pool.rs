@@ -26,11 +26,20 @@ pub fn default_threads() -> usize {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
+/// The most threads a pool gets: four per core, and at least 64.
+pub fn max_threads() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    cores.saturating_mul(4).max(64)
+}
+
 pub fn pool(threads: Option<usize>) -> Result<Arc<ThreadPool>, Error> {
     let threads = threads.unwrap_or_else(default_threads);
     if threads == 0 {
         return Err(invalid("threads: must be a positive integer or None"));
     }
+    // Results never depend on the thread count: an absurd request (10⁵ threads would
+    // exhaust the machine) runs on at most `max_threads()`.
+    let threads = threads.min(max_threads());
     let pid = std::process::id();
     let mut guard = POOLS
         .lock()

@@ -163,6 +163,34 @@ pub fn splittings() -> Vec<Splitting> {
     ]
 }
 
+/// Splittings of H = H_Kepler + H_perturbation (`systems::kepler_wh`), whose drift is the
+/// exact Kepler flow; their order is in the perturbation. "kepler" is the drift alone
+/// (no kick: exact for the Newtonian problem, whose perturbation is zero), "wh" the
+/// kick-drift-kick map of Wisdom & Holman 1991, "wh4" and "wh6" Yoshida's compositions
+/// of it, with the weights of "yoshida4" and "yoshida6".
+pub fn kepler_splittings() -> Vec<Splitting> {
+    vec![
+        Splitting {
+            name: "kepler",
+            order: super::EXACT,
+            kicks: vec![0.0, 0.0],
+            drifts: vec![1.0],
+        },
+        Splitting::from_leapfrog_weights("wh", 2, &[1.0]),
+        Splitting { name: "wh4", ..yoshida4() },
+        Splitting { name: "wh6", ..yoshida6() },
+    ]
+}
+
+/// Splittings of the logarithmic Hamiltonian (`systems::kepler_logh`): its two sub-flows
+/// are exact, so the leapfrog and its compositions apply as they are.
+pub fn logh_splittings() -> Vec<Splitting> {
+    vec![
+        Splitting::from_leapfrog_weights("logh", 2, &[1.0]),
+        Splitting { name: "logh4", ..yoshida4() },
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,6 +218,20 @@ mod tests {
                 "{}",
                 s.name
             );
+        }
+    }
+
+    #[test]
+    fn the_kepler_and_logh_splittings_are_consistent_and_symmetric() {
+        for s in kepler_splittings().into_iter().chain(logh_splittings()) {
+            let kicks: f64 = s.kicks.iter().sum();
+            let drifts: f64 = s.drifts.iter().sum();
+            // "kepler" drifts alone; every other one kicks with total weight 1.
+            let expected_kicks = if s.name == "kepler" { 0.0 } else { 1.0 };
+            assert_eq!(s.kicks.len(), s.drifts.len() + 1, "{}", s.name);
+            assert!((kicks - expected_kicks).abs() < 1e-14 && (drifts - 1.0).abs() < 1e-14, "{}", s.name);
+            assert!(s.kicks.iter().eq(s.kicks.iter().rev()), "{}", s.name);
+            assert!(s.drifts.iter().eq(s.drifts.iter().rev()), "{}", s.name);
         }
     }
 }

@@ -9,6 +9,9 @@ pub mod stepper;
 
 use crate::error::{invalid, Error};
 
+/// The `order` of a splitting that is exact for the system it is offered on ("kepler").
+pub const EXACT: u32 = u32::MAX;
+
 /// One step: kick(a₀h) drift(b₁h) kick(a₁h) … drift(bₘh) kick(aₘh). The first and last
 /// kicks act at the same coordinates in consecutive steps, so the kick rate is
 /// evaluated m times per step.

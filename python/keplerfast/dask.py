@@ -1,0 +1,176 @@
+"""Batches beyond one machine: `keplerfast.dask.integrate` runs the local `integrate`
+on every chunk of a Dask array of states, on whatever `dask.distributed` client is
+active (or Dask's local scheduler). Optional extra: `pip install keplerfast[dask]`.
+
+Orbits never interact and each one's trajectory does not depend on the batch it rides
+in, so the result is bit for bit the local `integrate` of the whole array.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from . import _validation as check
+from .simulation import TIME_TRANSFORMED_METHODS, Trajectory, _method, _system, _threads, n_saved, saved_steps
+from .simulation import integrate as _local_integrate
+from .systems import System
+
+try:
+    import dask
+    import dask.array as da
+except ImportError:
+    raise ImportError("keplerfast.dask needs Dask: pip install keplerfast[dask]") from None
+
+#: The dtype of a local run's status array: str, wide enough for every status name.
+_STATUS_DTYPE = np.array(_core.STATUS_NAMES).dtype
+
+
+@dataclass(frozen=True)
+class DaskTrajectory:
+    """`integrate`'s result as Dask arrays: `y` `(n, n_saved, dim)`, `final` `(n, dim)`,
+    `status` `(n,)` (str), `stop_step` `(n,)`, and with `monitor=True` the per-orbit
+    maxima; `t` `(n_saved,)` is numpy (for a time-transformed method each orbit's own
+    physical times, `(n, n_saved)`, known only once computed: a Dask array).
+    `compute()` gives the local Trajectory."""
+
+    system: System
+    method: str
+    dt: float
+    t: np.ndarray
+    y: Any
+    final: Any
+    status: Any
+    steps: int
+    stop_step: Any
+    max_energy_error: Any = None
+    max_angular_momentum_error: Any = None
+
+    def compute(self, **compute_kwargs: Any) -> Trajectory:
+        """Runs the integration (each chunk once) and gathers it into a Trajectory."""
+        monitored = self.max_energy_error is not None
+        parts = [self.t, self.y, self.final, self.status, self.stop_step]
+        if monitored:
+            parts += [self.max_energy_error, self.max_angular_momentum_error]
+        values = dask.compute(*parts, **compute_kwargs)
+        t, y, final, status, stop_step = values[:5]
+        return Trajectory(
+            system=self.system,
+            method=self.method,
+            dt=self.dt,
+            t=t,
+            y=y,
+            final=final,
+            status=np.asarray(status, dtype=_STATUS_DTYPE),
+            steps=self.steps,
+            stop_step=stop_step,
+            max_energy_error=values[5] if monitored else None,
+            max_angular_momentum_error=values[6] if monitored else None,
+        )
+
+
+def _integrate_chunk(block: np.ndarray, system: System, dt: float, steps: int, options: dict[str, Any]) -> dict[str, Any]:
+    """The local integrate of one chunk `(b, dim)`, as plain arrays."""
+    # A chunk deserialised on a worker may sit unaligned in its message buffer, which
+    # the engine cannot borrow: copy it then (the values, and so the result, are the same).
+    block = np.require(block, dtype=np.float64, requirements=["C_CONTIGUOUS", "ALIGNED"])
+    traj = _local_integrate(system, block, dt, steps, **options)
+    result = {
+        "y": traj.y,
+        "final": traj.final,
+        "status": np.asarray(traj.status),
+        "stop_step": np.asarray(traj.stop_step, dtype=np.int64),
+        "t": traj.t,
+    }
+    if traj.max_energy_error is not None:
+        result["max_energy_error"] = traj.max_energy_error
+        result["max_angular_momentum_error"] = traj.max_angular_momentum_error
+    return result
+
+
+def integrate(
+    system: System,
+    y0: Any,
+    dt: float,
+    steps: int,
+    method: str = "yoshida4",
+    save_every: int | None = None,
+    progress: bool = False,
+    *,
+    monitor: bool = False,
+    threads: int | None = None,
+    compensated: bool = True,
+    max_output_bytes: int | None = None,
+) -> DaskTrajectory:
+    """`keplerfast.integrate` over a Dask array `y0` `(n, dim)` chunked along the
+    orbits (the state axis is rechunked to one chunk). Nothing runs until the result's
+    arrays are computed; `threads` and `max_output_bytes` apply to each chunk. States
+    are checked for finiteness by the chunk that holds them, when it runs."""
+    system = _system(system)
+    method = _method(system, method)
+    dt = check.finite("dt", dt)
+    if dt == 0.0:
+        raise ValueError("dt: must be non-zero (negative integrates backwards), got 0.0")
+    steps = check.count("steps", steps)
+    k = None if save_every is None else check.count("save_every", save_every, minimum=1)
+    if progress:
+        raise ValueError("progress: a progress bar is local; watch a distributed run on the Dask dashboard")
+    threads = _threads(threads)
+    if max_output_bytes is not None:
+        check.count("max_output_bytes", max_output_bytes)
+
+    states = y0 if isinstance(y0, da.Array) else da.asarray(y0)
+    if states.ndim != 2 or states.shape[1] != system.dim:
+        raise ValueError(f"y0: expected a Dask array of shape (n, {system.dim}), got shape {states.shape}")
+    if states.dtype.kind not in "fiu":
+        raise TypeError(f"y0: expected an array of real numbers, got dtype {states.dtype}")
+    if any(np.isnan(c) for c in states.chunks[0]):
+        raise ValueError("y0: the chunk sizes along the orbits are unknown; call y0.compute_chunk_sizes() first")
+    if states.shape[0] == 0:
+        raise ValueError(f"y0: the batch is empty (shape {states.shape})")
+    states = states.astype(np.float64).rechunk({1: -1})
+
+    options = {
+        "method": method,
+        "save_every": k,
+        "monitor": bool(monitor),
+        "threads": threads,
+        "compensated": bool(compensated),
+        "max_output_bytes": max_output_bytes,
+    }
+    rows = n_saved(steps, k)
+    dim = system.dim
+    time_transformed = method in TIME_TRANSFORMED_METHODS
+    columns: dict[str, list[Any]] = {"y": [], "final": [], "status": [], "stop_step": []}
+    if time_transformed:
+        columns["t"] = []
+    if monitor:
+        columns.update(max_energy_error=[], max_angular_momentum_error=[])
+    for block, b in zip(states.to_delayed().ravel(), states.chunks[0]):
+        part = dask.delayed(_integrate_chunk, pure=True)(block, system, dt, steps, options)
+        columns["y"].append(da.from_delayed(part["y"], shape=(b, rows, dim), dtype=np.float64))
+        columns["final"].append(da.from_delayed(part["final"], shape=(b, dim), dtype=np.float64))
+        columns["status"].append(da.from_delayed(part["status"], shape=(b,), dtype=_STATUS_DTYPE))
+        columns["stop_step"].append(da.from_delayed(part["stop_step"], shape=(b,), dtype=np.int64))
+        if time_transformed:
+            columns["t"].append(da.from_delayed(part["t"], shape=(b, rows), dtype=np.float64))
+        if monitor:
+            for name in ("max_energy_error", "max_angular_momentum_error"):
+                columns[name].append(da.from_delayed(part[name], shape=(b,), dtype=np.float64))
+    joined = {name: da.concatenate(arrays, axis=0) for name, arrays in columns.items()}
+    return DaskTrajectory(
+        system=system,
+        method=method,
+        dt=dt,
+        t=joined["t"] if time_transformed else saved_steps(steps, k) * dt,
+        y=joined["y"],
+        final=joined["final"],
+        status=joined["status"],
+        steps=steps,
+        stop_step=joined["stop_step"],
+        max_energy_error=joined.get("max_energy_error"),
+        max_angular_momentum_error=joined.get("max_angular_momentum_error"),
+    )

@@ -1,0 +1,318 @@
+//! The Kepler problem split as H = H_Kepler + H_perturbation (Wisdom & Holman 1991), for
+//! the methods "kepler", "wh", "wh4" and "wh6".
+//!
+//! * Drift: the exact Kepler flow of H_Kepler = ½|v|² − GM/r over the drift's time, per
+//!   lane by universal variables (`analytic::universal::lagrange_coefficients`). The new
+//!   state is written as increments, r += (f−1) r + g v and v += ḟ r + (ġ−1) v, added
+//!   through the update policy, so compensated summation covers the drift as it covers
+//!   every other sub-flow; the coefficients f−1 and ġ−1 come from the solver directly,
+//!   never as f − 1, so the increments carry no cancellation of their own.
+//! * Kick: the flow of the relativistic term of the seed, H_perturbation = −GM h²/(c² r³),
+//!   h² the orbit's squared angular momentum from its initial state (a parameter of the
+//!   orbit, riding along in a slot as in `kepler_relativistic`): v += −3GM h²/(c² r⁵) r h.
+//!   Newtonian (`c` = None), the kick is zero and a step is the exact Kepler flow: the
+//!   only error left is round-off.
+//! * The energy is `KeplerRelativistic`'s (and `Kepler`'s when Newtonian), formula for
+//!   formula, so the monitor reports the same numbers as the Python layer computes.
+//!
+//! Faults: a lane whose Kepler solve fails (non-finite input or overflow, no
+//! convergence) turns NaN, so the engine's fault check stops that orbit alone as
+//! "non-finite"; a radial plunge into r = 0 (the solver's `Singular`) is a collision.
+//! A long exact drift can pass a pericentre that neither endpoint is near, so when the
+//! orbit has a collision radius the drift also records the pericentre distance of every
+//! pericentre it passes in `closest`.
+//!
+//! Bit-identity: each lane is solved by the same scalar code whatever its block, so a
+//! state's trajectory does not depend on its batch.
+
+use std::f64::consts::TAU;
+
+use super::kepler::cross;
+use super::{non_finite, Fault, SplitHamiltonian};
+use crate::analytic::universal::{lagrange_coefficients, SolverError};
+use crate::lanes::{Block, Lanes, Update};
+
+/// Slot of the orbit's h² (zero when Newtonian: no kick reads it).
+const H2: usize = 6;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeplerWisdomHolman {
+    pub gm: f64,
+    /// The speed of light; `None` is Newtonian (no perturbation).
+    pub c: Option<f64>,
+    /// An orbit whose separation falls to this radius (or to zero) stops with
+    /// `Fault::Collision`.
+    pub collision_radius: f64,
+}
+
+impl KeplerWisdomHolman {
+    pub fn new(gm: f64, c: Option<f64>, collision_radius: f64) -> Self {
+        KeplerWisdomHolman {
+            gm,
+            c,
+            collision_radius,
+        }
+    }
+
+    /// 1/c², zero when Newtonian (as `KeplerRelativistic` forms it).
+    #[inline(always)]
+    fn inv_c2(&self) -> f64 {
+        self.c.map_or(0.0, |c| 1.0 / (c * c))
+    }
+}
+
+/// The squared pericentre distance of the Kepler orbit through (r0, v0) if the drift over
+/// a time `h` (either sign) to (r1, v1) passes its pericentre, else infinity.
+fn pericentre_r2_passed(gm: f64, r0: [f64; 3], v0: [f64; 3], r1: [f64; 3], v1: [f64; 3], h: f64) -> f64 {
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let r = dot(r0, r0).sqrt();
+    let (sigma0, sigma1) = (dot(r0, v0), dot(r1, v1));
+    let hv = [
+        r0[1] * v0[2] - r0[2] * v0[1],
+        r0[2] * v0[0] - r0[0] * v0[2],
+        r0[0] * v0[1] - r0[1] * v0[0],
+    ];
+    let h2 = dot(hv, hv);
+    let inv_a = 2.0 / r - dot(v0, v0) / gm;
+    let passed = if inv_a > 0.0 {
+        // Bound: the drift passes a pericentre when its span of mean anomaly holds a
+        // multiple of 2π. e cos E = 1 − r/a, e sin E = r·v/√(GM a), M = E − e sin E.
+        let e_sin = sigma0 * (inv_a / gm).sqrt();
+        let m0 = e_sin.atan2(1.0 - r * inv_a) - e_sin;
+        let m1 = m0 + (gm * inv_a).sqrt() * inv_a * h;
+        let (lo, hi) = if h > 0.0 { (m0, m1) } else { (m1, m0) };
+        (lo / TAU).ceil() <= (hi / TAU).floor()
+    } else {
+        // Unbound: r·v changes sign once, at the pericentre.
+        (sigma0 < 0.0) != (sigma1 < 0.0)
+    };
+    if passed {
+        // q = ℓ/(1 + e), with e² = 1 − h²/(GM a).
+        let e = (1.0 - h2 * inv_a / gm).max(0.0).sqrt();
+        let q = h2 / (gm * (1.0 + e));
+        q * q
+    } else {
+        f64::INFINITY
+    }
+}
+
+impl SplitHamiltonian<7> for KeplerWisdomHolman {
+    const PUBLIC_DIM: usize = 6;
+    const KICKED: &'static [usize] = &[3, 4, 5];
+    const HAS_ANGULAR_MOMENTUM: bool = true;
+
+    fn from_public(&self, y: &[f64]) -> [f64; 7] {
+        let h2 = if self.c.is_some() {
+            let hx = y[1] * y[5] - y[2] * y[4];
+            let hy = y[2] * y[3] - y[0] * y[5];
+            let hz = y[0] * y[4] - y[1] * y[3];
+            hx * hx + hy * hy + hz * hz
+        } else {
+            0.0
+        };
+        [y[0], y[1], y[2], y[3], y[4], y[5], h2]
+    }
+
+    fn to_public(&self, s: &[f64; 7], y: &mut [f64]) {
+        y[..6].copy_from_slice(&s[..6]);
+    }
+
+    #[inline(always)]
+    fn kick_rate<const L: usize>(&self, b: &mut Block<7, L>, rate: &mut [Lanes<L>; 7]) {
+        let inv_c2 = self.inv_c2();
+        let s = &b.s;
+        for l in 0..L {
+            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            b.closest[l] = b.closest[l].min(r2);
+            let k = -self.gm / (r2 * r2.sqrt()) * (3.0 * s[H2][l] * inv_c2 / r2);
+            rate[3][l] = k * s[0][l];
+            rate[4][l] = k * s[1][l];
+            rate[5][l] = k * s[2][l];
+        }
+    }
+
+    #[inline(always)]
+    fn drift<U: Update, const L: usize>(&self, b: &mut Block<7, L>, h: f64) {
+        for l in 0..L {
+            let r0 = [b.s[0][l], b.s[1][l], b.s[2][l]];
+            let v0 = [b.s[3][l], b.s[4][l], b.s[5][l]];
+            match lagrange_coefficients(self.gm, r0, v0, h) {
+                Ok(c) => {
+                    for i in 0..3 {
+                        let dr = c.f_minus_1 * r0[i] + c.g * v0[i];
+                        let dv = c.fdot * r0[i] + c.gdot_minus_1 * v0[i];
+                        U::add(&mut b.s[i][l], &mut b.comp[i][l], dr);
+                        U::add(&mut b.s[3 + i][l], &mut b.comp[3 + i][l], dv);
+                    }
+                    // A radial orbit's pericentre is r = 0, which the universal-variable
+                    // flow passes through as a bounce: a collision whatever the radius.
+                    let radial = r0[1] * v0[2] == r0[2] * v0[1]
+                        && r0[2] * v0[0] == r0[0] * v0[2]
+                        && r0[0] * v0[1] == r0[1] * v0[0];
+                    if self.collision_radius > 0.0 || radial {
+                        let r1 = [b.s[0][l], b.s[1][l], b.s[2][l]];
+                        let v1 = [b.s[3][l], b.s[4][l], b.s[5][l]];
+                        let q2 = pericentre_r2_passed(self.gm, r0, v0, r1, v1, h);
+                        b.closest[l] = b.closest[l].min(q2);
+                    }
+                }
+                Err(e) => {
+                    if e == SolverError::Singular {
+                        b.closest[l] = 0.0;
+                    }
+                    for k in 0..6 {
+                        b.s[k][l] = f64::NAN;
+                    }
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn derivative<const L: usize>(&self, s: &[Lanes<L>; 7], ds: &mut [Lanes<L>; 7]) {
+        let inv_c2 = self.inv_c2();
+        for l in 0..L {
+            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let k = -self.gm / (r2 * r2.sqrt()) * (1.0 + 3.0 * s[H2][l] * inv_c2 / r2);
+            for i in 0..3 {
+                ds[i][l] = s[3 + i][l];
+                ds[3 + i][l] = k * s[i][l];
+            }
+            ds[H2][l] = 0.0;
+        }
+    }
+
+    #[inline(always)]
+    fn energy<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
+        let inv_c2 = self.inv_c2();
+        std::array::from_fn(|l| {
+            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let r = r2.sqrt();
+            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
+            0.5 * v2 - self.gm / r * (1.0 + s[H2][l] * inv_c2 / r2)
+        })
+    }
+
+    #[inline(always)]
+    fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 7]) -> [Lanes<L>; 3] {
+        cross(s, 0, 3)
+    }
+
+    fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {
+        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
+        let rc2 = self.collision_radius * self.collision_radius;
+        // A collision first: a plunge into r = 0 leaves NaN too.
+        if r2 <= rc2 || closest <= rc2 {
+            Some(Fault::Collision)
+        } else if non_finite(s) {
+            Some(Fault::NonFinite)
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analytic::universal::propagate;
+    use crate::lanes::{Compensated, Plain};
+    use crate::systems::{Kepler, KeplerRelativistic};
+
+    const Y: [f64; 6] = [0.7, -0.4, 0.2, 0.1, 1.1, -0.3];
+
+    #[test]
+    fn the_drift_is_the_exact_kepler_flow() {
+        let k = KeplerWisdomHolman::new(1.3, None, 0.0);
+        let mut b = Block::<7, 1>::from_states(&[k.from_public(&Y)]);
+        k.drift::<Plain, 1>(&mut b, 0.37);
+        let (r, v) = propagate(1.3, [Y[0], Y[1], Y[2]], [Y[3], Y[4], Y[5]], 0.37).unwrap();
+        for i in 0..3 {
+            assert!((b.s[i][0] - r[i]).abs() < 1e-15, "{i}");
+            assert!((b.s[3 + i][0] - v[i]).abs() < 1e-15, "{i}");
+        }
+    }
+
+    #[test]
+    fn kick_plus_kepler_force_is_the_relativistic_force() {
+        let (wh, rel, newton) = (
+            KeplerWisdomHolman::new(2.0, Some(3.0), 0.0),
+            KeplerRelativistic::new(2.0, 3.0),
+            Kepler::new(2.0),
+        );
+        let mut kick = [[0.0; 1]; 7];
+        wh.kick_rate(&mut Block::<7, 1>::from_states(&[wh.from_public(&Y)]), &mut kick);
+        let mut full = [[0.0; 1]; 7];
+        rel.kick_rate(&mut Block::<7, 1>::from_states(&[rel.from_public(&Y)]), &mut full);
+        let mut kepler = [[0.0; 1]; 6];
+        newton.kick_rate(&mut Block::<6, 1>::from_states(&[newton.from_public(&Y)]), &mut kepler);
+        for i in 3..6 {
+            let sum = kick[i][0] + kepler[i][0];
+            assert!((sum - full[i][0]).abs() < 1e-14 * full[i][0].abs(), "{i}");
+        }
+        let e = |s: [f64; 7]| wh.energy(&Block::<7, 1>::from_states(&[s]).s)[0];
+        let e_rel = rel.energy(&Block::<7, 1>::from_states(&[rel.from_public(&Y)]).s)[0];
+        assert_eq!(e(wh.from_public(&Y)).to_bits(), e_rel.to_bits());
+    }
+
+    #[test]
+    fn newtonian_kicks_are_zero() {
+        let k = KeplerWisdomHolman::new(1.0, None, 0.0);
+        let mut rate = [[1.0; 1]; 7];
+        k.kick_rate(&mut Block::<7, 1>::from_states(&[k.from_public(&Y)]), &mut rate);
+        assert!((3..6).all(|i| rate[i][0] == 0.0));
+    }
+
+    #[test]
+    fn a_failed_solve_turns_only_its_lane_nan() {
+        let k = KeplerWisdomHolman::new(1.0, None, 0.0);
+        // Lane 1 overflows inside the solver (|v|² |r|/GM is not representable).
+        let bad = [1.0, 0.0, 0.0, 0.0, 1e300, 0.0];
+        let mut b = Block::<7, 2>::from_states(&[k.from_public(&Y), k.from_public(&bad)]);
+        k.drift::<Compensated, 2>(&mut b, 0.1);
+        assert!(!non_finite(&b.lane(0)));
+        assert!((0..6).all(|i| b.s[i][1].is_nan()));
+        assert_eq!(k.fault(&b.lane(1), b.closest[1]), Some(Fault::NonFinite));
+    }
+
+    #[test]
+    fn a_radial_plunge_is_a_collision() {
+        // Falling straight in from rest at r = 1 reaches r = 0 at t = π/(2√2); the
+        // universal-variable flow comes out the other side, bouncing.
+        let k = KeplerWisdomHolman::new(1.0, None, 0.0);
+        let fall = std::f64::consts::PI / 8f64.sqrt();
+        for (h, collides) in [(0.9 * fall, false), (1.1 * fall, true)] {
+            let mut b = Block::<7, 1>::from_states(&[k.from_public(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0])]);
+            k.drift::<Plain, 1>(&mut b, h);
+            let expected = collides.then_some(Fault::Collision);
+            assert_eq!(k.fault(&b.lane(0), b.closest[0]), expected, "{h}");
+        }
+    }
+
+    #[test]
+    fn a_pericentre_between_the_endpoints_is_seen() {
+        // e = 0.9, a = 1: q = 0.1. One drift from apocentre across the pericentre to the
+        // apocentre again's mirror point; the endpoints stay far out.
+        let k = KeplerWisdomHolman::new(1.0, None, 0.2);
+        let apo = [-1.9, 0.0, 0.0, 0.0, -(0.1f64 / 1.9).sqrt(), 0.0];
+        let period = TAU;
+        for (h, passes) in [(0.45 * period, false), (0.55 * period, true), (-0.55 * period, true), (1.4 * period, true)] {
+            let mut b = Block::<7, 1>::from_states(&[k.from_public(&apo)]);
+            k.drift::<Plain, 1>(&mut b, h);
+            let r2 = b.s[0][0] * b.s[0][0] + b.s[1][0] * b.s[1][0];
+            assert!(r2 > 0.2 * 0.2, "{h}: the endpoint itself is outside");
+            let expected = if passes { Some(Fault::Collision) } else { None };
+            assert_eq!(k.fault(&b.lane(0), b.closest[0]), expected, "{h}");
+            if passes {
+                assert!((b.closest[0].sqrt() - 0.1).abs() < 1e-14, "{h}: q = {}", b.closest[0].sqrt());
+            }
+        }
+        // Unbound: the one pericentre, either way round.
+        let hyper = [0.5, -3.0, 0.0, 0.0, 1.2, 0.0];
+        for (h, passes) in [(1.0, false), (4.0, true)] {
+            let mut b = Block::<7, 1>::from_states(&[k.from_public(&hyper)]);
+            k.drift::<Plain, 1>(&mut b, h);
+            assert_eq!(b.closest[0] < f64::INFINITY, passes, "{h}");
+        }
+    }
+}
