@@ -79,8 +79,9 @@ def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(f"{name}: every value must be finite; found {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
-    # No copy when the input already is C-contiguous float64: nothing here writes to it.
-    return np.ascontiguousarray(arr, dtype=np.float64)
+    # No copy when the input already is aligned C-contiguous float64: nothing here
+    # writes to it (an unaligned buffer, e.g. from np.frombuffer, is copied).
+    return np.require(arr, np.float64, ["C_CONTIGUOUS", "ALIGNED"])
 
 
 def physical_memory_bytes() -> int:

@@ -89,7 +89,8 @@ def elements(gm: float, y: ArrayLike) -> Elements:
     peri_hat = np.where(circular[..., None], node_hat, _unit(e_vec))
     arg_peri = np.where(circular, 0.0, _angle_in_plane(node_hat, peri_hat, h_hat))
     true_anomaly = _angle_in_plane(peri_hat, r, h_hat)
-    return Elements(ell, e, a, period, r_peri, r_apo, inclination, raan, arg_peri, true_anomaly, energy, h)
+    fields = (ell, e, a, period, r_peri, r_apo, inclination, raan, arg_peri, true_anomaly, energy, h)
+    return Elements(*(np.asarray(f, dtype=np.float64) for f in fields))
 
 
 def orbit_radius(ell: ArrayLike, e: ArrayLike, phi: ArrayLike) -> FloatArray:

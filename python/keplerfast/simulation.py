@@ -4,6 +4,7 @@ saving as it goes). Both run the Rust engine; nothing here loops over orbits or 
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -17,10 +18,11 @@ from .systems import System
 
 FloatArray = NDArray[np.float64]
 
-#: `integrate` runs the engine in about 100 calls, each of at least this many
-#: orbit-steps, so that a progress bar and Ctrl-C get a look-in while the per-call
-#: overhead stays far under 1%. Where the calls fall never changes a result.
+#: `integrate` runs the engine in calls of about _CALL_SECONDS each (and at least
+#: _MIN_CHUNK_WORK orbit-steps), so that a progress bar and Ctrl-C get a look-in while
+#: the per-call overhead stays far under 1%. Where the calls fall never changes a result.
 _MIN_CHUNK_WORK = 1 << 22
+_CALL_SECONDS = 0.25
 
 #: Time-transformed methods: `dt` is a step in a fictitious time, and the physical time
 #: t is one more coordinate of the engine's state, after the system's own. `Simulation`
@@ -349,8 +351,8 @@ def _drive(
     Ctrl-C or checkpoints need them; returns whether Ctrl-C cut the run short (the
     states saved so far are kept, and checkpointed when checkpointing)."""
     unit = 1 if k is None else k
-    chunk = max(steps // 100, _MIN_CHUNK_WORK // sim.n + 1)
-    chunk = max(unit, chunk - chunk % unit)
+    least = max(unit, _MIN_CHUNK_WORK // sim.n + 1)
+    chunk = least
     bar = _progress_bar(steps, sim.steps_done) if progress else None
     try:
         while sim.steps_done < steps:
@@ -358,7 +360,14 @@ def _drive(
             end = min(done + chunk, steps)
             if checkpoint is not None:
                 end = min(end, done - done % checkpoint.every + checkpoint.every)
+            started = time.perf_counter()
             _advance_to(sim, end, k, out, threads)
+            elapsed = time.perf_counter() - started
+            # Aim each call at _CALL_SECONDS, so Ctrl-C and the bar answer promptly
+            # however long the run; never below the work that keeps calls cheap.
+            if elapsed > 0:
+                chunk = int(min(max(least, (end - done) * _CALL_SECONDS / elapsed), 2 * chunk + least))
+                chunk = max(unit, chunk - chunk % unit)
             if bar is not None:
                 bar(end - done)
             if checkpoint is not None and end % checkpoint.every == 0:
