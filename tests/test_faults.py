@@ -382,13 +382,7 @@ def test_state_too_large_for_internal_coordinates_is_refused() -> None:
         kf.integrate(kf.RadialKepler(), [[1.0, 0, 0, 1.0], [1e306, 0, 1e306, 0.5]], 1.0, 10)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="defect (rust/src/systems/kepler.rs): with collision_radius=0 a discrete step jumps over "
-    "r = 0 and the orbit is ejected with absurd energy and status 'ok'; a drift that passes "
-    "through the origin (h = 0 exactly) should count as a collision",
-)
-@pytest.mark.parametrize("method", ["leapfrog", "yoshida4"])
+@pytest.mark.parametrize("method", ["leapfrog", "yoshida4", "rk4"])
 def test_radial_plunge_through_the_origin_is_a_collision(method: str) -> None:
     tr = kf.integrate(kf.Kepler(), [1.0, 0, 0, 0, 0, 0], 1e-3, 3000, method=method)
     assert tr.status == "collision"

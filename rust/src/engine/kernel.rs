@@ -158,6 +158,19 @@ fn initial_rate<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     rate
 }
 
+/// Why a lane that went from `start` to `end` must stop, if it must.
+fn lane_fault<S: SplitHamiltonian<N>, const N: usize>(
+    sys: &S,
+    start: &[f64; N],
+    end: &[f64; N],
+    closest: f64,
+) -> Option<Fault> {
+    sys.fault(end, closest).or_else(|| {
+        sys.passed_through_singularity(start, end)
+            .then_some(Fault::Collision)
+    })
+}
+
 /// Replays one lane of a chunk step by step from its start and returns where it stops.
 fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
@@ -175,7 +188,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
         let (prev, prev_comp, prev_monitor) = (b.lane(0), b.lane_comp(0), monitor);
         b.closest = [f64::INFINITY];
         run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1);
-        if let Some(fault) = sys.fault(&b.lane(0), b.closest[0]) {
+        if let Some(fault) = lane_fault(sys, &prev, &b.lane(0), b.closest[0]) {
             return Some(Stop {
                 fault,
                 step: steps_before + j,
@@ -250,9 +263,8 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         let mut parked = false;
         for lane in 0..bs.lanes {
             if bs.running(lane)
-                && sys
-                    .fault(&bs.block.lane(lane), bs.block.closest[lane])
-                    .is_some()
+                && (sys.fault(&bs.block.lane(lane), bs.block.closest[lane]).is_some()
+                    || sys.on_collision_course(&start.block.lane(lane)))
             {
                 let stop = replay_lane::<S, U, N, L>(
                     sys,

@@ -81,6 +81,14 @@ impl SplitHamiltonian<6> for Kepler {
         cross(s, 0, 3)
     }
 
+    fn passed_through_singularity(&self, start: &[f64; 6], end: &[f64; 6]) -> bool {
+        radial(&start[..3], &start[3..6]) && reversed(&start[..3], &end[..3])
+    }
+
+    fn on_collision_course(&self, s: &[f64; 6]) -> bool {
+        radial(&s[..3], &s[3..6])
+    }
+
     fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {
         let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
         let rc2 = self.collision_radius * self.collision_radius;
@@ -93,6 +101,22 @@ impl SplitHamiltonian<6> for Kepler {
             None
         }
     }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Radial to round-off, |r × v| ≤ 64 ε |r| |v|: an orbit that falls straight in.
+pub(crate) fn radial(r: &[f64], v: &[f64]) -> bool {
+    let h = [r[1] * v[2] - r[2] * v[1], r[2] * v[0] - r[0] * v[2], r[0] * v[1] - r[1] * v[0]];
+    let tolerance = 64.0 * f64::EPSILON;
+    dot(&h, &h) <= tolerance * tolerance * dot(r, r) * dot(v, v)
+}
+
+/// A radial orbit whose position reversed its direction went through the centre.
+pub(crate) fn reversed(r0: &[f64], r1: &[f64]) -> bool {
+    dot(r0, r1) < 0.0
 }
 
 /// (s[q..q+3] × s[p..p+3]) per lane.

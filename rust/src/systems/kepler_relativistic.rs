@@ -114,6 +114,14 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
         cross(s, 0, 3)
     }
 
+    fn passed_through_singularity(&self, start: &[f64; 7], end: &[f64; 7]) -> bool {
+        self.on_collision_course(start) && super::kepler::reversed(&start[..3], &end[..3])
+    }
+
+    fn on_collision_course(&self, s: &[f64; 7]) -> bool {
+        super::kepler::radial(&s[..3], &s[3..6])
+    }
+
     fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {
         let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
         let rc2 = self.collision_radius * self.collision_radius;

@@ -86,6 +86,19 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
     /// Why this (finite) state cannot be integrated further, if it cannot; `closest` is
     /// the smallest singularity measure the kicks met since the last check.
     fn fault(&self, s: &[f64; N], closest: f64) -> Option<Fault>;
+
+    /// Whether one step from `start` to `end` (both finite) passed through the system's
+    /// singular point without any force evaluation seeing it: a fixed step carries an
+    /// exactly radial plunge straight through r = 0.
+    fn passed_through_singularity(&self, _start: &[f64; N], _end: &[f64; N]) -> bool {
+        false
+    }
+
+    /// Whether an orbit in this state can pass through the singular point between
+    /// force evaluations (then the engine checks its every step); a radial orbit can.
+    fn on_collision_course(&self, _s: &[f64; N]) -> bool {
+        false
+    }
 }
 
 /// A state is non-finite when any slot is NaN or infinite.

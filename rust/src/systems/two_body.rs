@@ -108,6 +108,14 @@ impl SplitHamiltonian<12> for TwoBody {
         std::array::from_fn(|i| std::array::from_fn(|l| self.m1 * l1[i][l] + self.m2 * l2[i][l]))
     }
 
+    fn passed_through_singularity(&self, start: &[f64; 12], end: &[f64; 12]) -> bool {
+        self.on_collision_course(start) && super::kepler::reversed(&relative(start, 0), &relative(end, 0))
+    }
+
+    fn on_collision_course(&self, s: &[f64; 12]) -> bool {
+        super::kepler::radial(&relative(s, 0), &relative(s, 6))
+    }
+
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {
         let d = [s[0] - s[3], s[1] - s[4], s[2] - s[5]];
         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
@@ -121,6 +129,11 @@ impl SplitHamiltonian<12> for TwoBody {
             None
         }
     }
+}
+
+/// r1 − r2 (at = 0) or v1 − v2 (at = 6) of a two-body state.
+fn relative(s: &[f64; 12], at: usize) -> [f64; 3] {
+    [s[at] - s[at + 3], s[at + 1] - s[at + 4], s[at + 2] - s[at + 5]]
 }
 
 #[cfg(test)]
