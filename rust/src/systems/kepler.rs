@@ -2,7 +2,7 @@
 //! mass. Drift: r += h v. Kick: v += h a(r), with a = −GM r/|r|³.
 
 use super::{non_finite, Fault, SplitHamiltonian};
-use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::lanes::{Block, Lanes, Update};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Kepler {
@@ -49,9 +49,12 @@ impl SplitHamiltonian<6> for Kepler {
 
     #[inline(always)]
     fn drift<U: Update, const L: usize>(&self, b: &mut Block<6, L>, h: f64) {
+        // Velocities and positions as disjoint borrows: no copy of the velocity lanes.
+        let (r, v) = b.s.split_at_mut(3);
         for i in 0..3 {
-            let v = b.s[3 + i];
-            add_scaled::<U, 6, L>(b, i, h, &v);
+            for l in 0..L {
+                U::add(&mut r[i][l], &mut b.comp[i][l], h * v[i][l]);
+            }
         }
     }
 
