@@ -128,17 +128,24 @@ class Simulation:
         states = self._engine.states()[:, : self.system.dim]
         return np.ascontiguousarray(states).reshape(self.batch_shape + (self.system.dim,))
 
+    def _statuses(self) -> tuple[Any, Any]:
+        """(status, stop_step) from one call into the engine, shaped as the batch."""
+        codes, stops = self._engine.statuses()
+        names = np.array(_core.STATUS_NAMES)[codes]
+        steps = stops.astype(np.int64)
+        if self.batch_shape == ():
+            return str(names[0]), int(steps[0])
+        return names.reshape(self.batch_shape), steps.reshape(self.batch_shape)
+
     @property
     def status(self) -> str | NDArray[np.str_]:
         """"ok" or why each orbit stopped ("collision", "non-finite")."""
-        s = np.array(_core.STATUS_NAMES)[self._engine.statuses()[0]]
-        return str(s[0]) if self.batch_shape == () else s.reshape(self.batch_shape)
+        return self._statuses()[0]
 
     @property
     def stop_step(self) -> int | NDArray[np.int64]:
         """The steps each orbit completed before it stopped (steps_done while "ok")."""
-        s = self._engine.statuses()[1].astype(np.int64)
-        return int(s[0]) if self.batch_shape == () else s.reshape(self.batch_shape)
+        return self._statuses()[1]
 
     def monitored(self) -> tuple[FloatArray, FloatArray] | None:
         """Each orbit's running maxima of |relative energy error| and of the relative
@@ -309,29 +316,31 @@ def _run(
     and returns the Trajectory."""
     interrupted = _drive(sim, steps, k, out, threads, progress, checkpoint)
     done = sim.steps_done
-    final = sim.state
+    dim = sim.system.dim
+    current = sim._engine.states()
+    final = current[:, :dim].reshape(sim.batch_shape + (dim,))
     if k is None:
-        out[:, 1] = sim._engine.states()
+        out[:, 1] = current
     elif done % k:
-        out[:, done // k + 1] = sim._engine.states()
+        out[:, done // k + 1] = current
     step_index = saved_steps(done, k)
     out = out[:, : len(step_index)]
+    status, stop_step = sim._statuses()
     if done > 0:
         # The last row came from `state`; an orbit that stopped has no state at that time.
-        out[np.asarray(sim.stop_step).reshape(-1) < done, -1] = np.nan
+        out[np.asarray(stop_step).reshape(-1) < done, -1] = np.nan
     monitored = sim.monitored()
     rows = out.reshape(sim.batch_shape + out.shape[1:])
-    dim = sim.system.dim
     return Trajectory(
         system=sim.system,
         method=sim.method,
         dt=sim.dt,
         t=rows[..., dim] if sim.time_transformed else step_index * sim.dt,
         y=rows[..., :dim],
-        final=final,
-        status=sim.status,
+        final=final if dim == current.shape[1] else np.ascontiguousarray(final),
+        status=status,
         steps=done,
-        stop_step=sim.stop_step,
+        stop_step=stop_step,
         max_energy_error=None if monitored is None else monitored[0],
         max_angular_momentum_error=None if monitored is None else monitored[1],
         interrupted=interrupted,
