@@ -1,4 +1,4 @@
-"""Every ```python block of docs/*.md runs, so the documentation stays true. The blocks
+"""Every ```python block of README.md and docs/*.md runs, so the documentation stays true. The blocks
 of one page run in order in one namespace, as a reader would type them."""
 
 from __future__ import annotations
@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
-DOCS = Path(__file__).resolve().parent.parent / "docs"
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
 BLOCK = re.compile(r"^```python\n(.*?)^```", re.MULTILINE | re.DOTALL)
-PAGES = sorted(DOCS.glob("*.md"))
+PAGES = [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
 
 
 def test_the_docs_are_found() -> None:
