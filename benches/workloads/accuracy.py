@@ -29,6 +29,9 @@ from .common import PERIOD, Context, faster, fmt_e, fmt_s
 
 GRID = (50, 100, 200, 400, 800, 1600, 3000)
 GRID_QUICK = GRID[:-1]
+# An exact Kepler drift has no truncation error on this problem: any step serves, so its
+# sweep starts at a few steps per period.
+GRID_EXACT_DRIFT = (2, 5, 10, 20, 50)
 LEVELS = (1e-8, 1e-12)
 EXCLUDE = {"rk4", "logh"}          # not symplectic / not fixed-step in physical time (and logh*)
 HEYOKA_TOLS = (1e-9, 1e-12, 1e-15)
@@ -75,7 +78,7 @@ def work_precision(ctx: Context) -> dict[str, Any]:
     for method in _methods():
         for comp in (False, True):
             pts: list[dict] = []
-            for N in grid:
+            for N in (GRID_EXACT_DRIFT if _exact_drift(method) else grid):
                 if pts and pts[-1]["seconds"] * N / pts[-1]["N"] > cap:
                     break
                 try:

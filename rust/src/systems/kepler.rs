@@ -1,7 +1,7 @@
 //! The Kepler problem of the relative coordinate, H = ½|v|² − GM/|r| per unit reduced
 //! mass. Drift: r += h v. Kick: v += h a(r), with a = −GM r/|r|³.
 
-use super::{non_finite, Fault, SplitHamiltonian};
+use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{Block, Lanes, Update};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -94,15 +94,7 @@ impl SplitHamiltonian<6> for Kepler {
 
     fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {
         let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        let rc2 = self.collision_radius * self.collision_radius;
-        // A collision first: at r = 0 the force is 0/0 and the state turns NaN too.
-        if r2 <= rc2 || closest <= rc2 {
-            Some(Fault::Collision)
-        } else if non_finite(s) {
-            Some(Fault::NonFinite)
-        } else {
-            None
-        }
+        separation_fault(s, r2, closest, self.collision_radius)
     }
 }
 

@@ -37,7 +37,7 @@
 //! `Kepler`, or of `KeplerRelativistic` with c).
 
 use super::kepler::cross;
-use super::{non_finite, Fault, SplitHamiltonian};
+use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 
 /// Slot of the physical time.
@@ -129,11 +129,12 @@ impl SplitHamiltonian<9> for KeplerLogH {
     /// v += h ∇U/U at fixed r; the force evaluation, so it records r².
     #[inline(always)]
     fn drift<U: Update, const L: usize>(&self, b: &mut Block<9, L>, h: f64) {
-        let mut factor = [0.0; L];
-        for l in 0..L {
-            let r2 = b.s[0][l] * b.s[0][l] + b.s[1][l] * b.s[1][l] + b.s[2][l] * b.s[2][l];
-            b.closest[l] = b.closest[l].min(r2);
-            factor[l] = self.kick_factor(r2, b.s[H2][l]);
+        let s = &b.s;
+        let r2: Lanes<L> =
+            std::array::from_fn(|l| s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l]);
+        let factor: Lanes<L> = std::array::from_fn(|l| self.kick_factor(r2[l], s[H2][l]));
+        for (closest, &r2) in b.closest.iter_mut().zip(&r2) {
+            *closest = closest.min(r2);
         }
         for i in 0..3 {
             let rate: Lanes<L> = std::array::from_fn(|l| factor[l] * b.s[i][l]);
@@ -172,17 +173,14 @@ impl SplitHamiltonian<9> for KeplerLogH {
         cross(s, 0, 3)
     }
 
+    /// A collision is judged at the positions where the velocity flow evaluated ∇U/U
+    /// (`closest`), the midpoints of the position flow, and never at the state itself:
+    /// the state's positions are not force positions here, and the engine looks at the
+    /// state only where its fault checks fall, so judging it would make the stop depend
+    /// on the chunking. (The flow of ln(T + p_t) does not see r, so a step may end at
+    /// r = 0 exactly and carry on regularly.)
     fn fault(&self, s: &[f64; 9], closest: f64) -> Option<Fault> {
-        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        let rc2 = self.collision_radius * self.collision_radius;
-        // A collision first: at r = 0 the kick is 0/0 and the state turns NaN too.
-        if r2 <= rc2 || closest <= rc2 {
-            Some(Fault::Collision)
-        } else if non_finite(s) {
-            Some(Fault::NonFinite)
-        } else {
-            None
-        }
+        separation_fault(s, f64::INFINITY, closest, self.collision_radius)
     }
 }
 
@@ -199,11 +197,20 @@ mod tests {
         let newton = Kepler::new(2.0);
         let rel = KeplerRelativistic::new(2.0, 3.0);
         for (logh, e) in [
-            (KeplerLogH::new(2.0, None, 0.0), newton.energy(&Block::<6, 1>::from_states(&[newton.from_public(&Y)]).s)[0]),
-            (KeplerLogH::new(2.0, Some(3.0), 0.0), rel.energy(&Block::<7, 1>::from_states(&[rel.from_public(&Y)]).s)[0]),
+            (
+                KeplerLogH::new(2.0, None, 0.0),
+                newton.energy(&Block::<6, 1>::from_states(&[newton.from_public(&Y)]).s)[0],
+            ),
+            (
+                KeplerLogH::new(2.0, Some(3.0), 0.0),
+                rel.energy(&Block::<7, 1>::from_states(&[rel.from_public(&Y)]).s)[0],
+            ),
         ] {
             let s = logh.from_public(&Y);
-            assert_eq!(logh.energy(&Block::<9, 1>::from_states(&[s]).s)[0].to_bits(), e.to_bits());
+            assert_eq!(
+                logh.energy(&Block::<9, 1>::from_states(&[s]).s)[0].to_bits(),
+                e.to_bits()
+            );
             assert_eq!(s[PT], -e);
         }
     }

@@ -8,7 +8,7 @@
 //! stays separate, free of the extra multiply on its hot path.
 
 use super::kepler::cross;
-use super::{non_finite, Fault, SplitHamiltonian};
+use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 
 /// Slot of the orbit's h².
@@ -124,15 +124,7 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
 
     fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {
         let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        let rc2 = self.collision_radius * self.collision_radius;
-        // A collision first: at r = 0 the force is 0/0 and the state turns NaN too.
-        if r2 <= rc2 || closest <= rc2 {
-            Some(Fault::Collision)
-        } else if non_finite(s) {
-            Some(Fault::NonFinite)
-        } else {
-            None
-        }
+        separation_fault(s, r2, closest, self.collision_radius)
     }
 }
 

@@ -28,7 +28,7 @@
 use std::f64::consts::TAU;
 
 use super::kepler::cross;
-use super::{non_finite, Fault, SplitHamiltonian};
+use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::analytic::universal::{lagrange_coefficients, SolverError};
 use crate::lanes::{Block, Lanes, Update};
 
@@ -63,7 +63,14 @@ impl KeplerWisdomHolman {
 
 /// The squared pericentre distance of the Kepler orbit through (r0, v0) if the drift over
 /// a time `h` (either sign) to (r1, v1) passes its pericentre, else infinity.
-fn pericentre_r2_passed(gm: f64, r0: [f64; 3], v0: [f64; 3], r1: [f64; 3], v1: [f64; 3], h: f64) -> f64 {
+fn pericentre_r2_passed(
+    gm: f64,
+    r0: [f64; 3],
+    v0: [f64; 3],
+    r1: [f64; 3],
+    v1: [f64; 3],
+    h: f64,
+) -> f64 {
     let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
     let r = dot(r0, r0).sqrt();
     let (sigma0, sigma1) = (dot(r0, v0), dot(r1, v1));
@@ -200,15 +207,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
 
     fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {
         let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        let rc2 = self.collision_radius * self.collision_radius;
-        // A collision first: a plunge into r = 0 leaves NaN too.
-        if r2 <= rc2 || closest <= rc2 {
-            Some(Fault::Collision)
-        } else if non_finite(s) {
-            Some(Fault::NonFinite)
-        } else {
-            None
-        }
+        separation_fault(s, r2, closest, self.collision_radius)
     }
 }
 
@@ -217,7 +216,7 @@ mod tests {
     use super::*;
     use crate::analytic::universal::propagate;
     use crate::lanes::{Compensated, Plain};
-    use crate::systems::{Kepler, KeplerRelativistic};
+    use crate::systems::{non_finite, Kepler, KeplerRelativistic};
 
     const Y: [f64; 6] = [0.7, -0.4, 0.2, 0.1, 1.1, -0.3];
 
@@ -241,11 +240,20 @@ mod tests {
             Kepler::new(2.0),
         );
         let mut kick = [[0.0; 1]; 7];
-        wh.kick_rate(&mut Block::<7, 1>::from_states(&[wh.from_public(&Y)]), &mut kick);
+        wh.kick_rate(
+            &mut Block::<7, 1>::from_states(&[wh.from_public(&Y)]),
+            &mut kick,
+        );
         let mut full = [[0.0; 1]; 7];
-        rel.kick_rate(&mut Block::<7, 1>::from_states(&[rel.from_public(&Y)]), &mut full);
+        rel.kick_rate(
+            &mut Block::<7, 1>::from_states(&[rel.from_public(&Y)]),
+            &mut full,
+        );
         let mut kepler = [[0.0; 1]; 6];
-        newton.kick_rate(&mut Block::<6, 1>::from_states(&[newton.from_public(&Y)]), &mut kepler);
+        newton.kick_rate(
+            &mut Block::<6, 1>::from_states(&[newton.from_public(&Y)]),
+            &mut kepler,
+        );
         for i in 3..6 {
             let sum = kick[i][0] + kepler[i][0];
             assert!((sum - full[i][0]).abs() < 1e-14 * full[i][0].abs(), "{i}");
@@ -259,7 +267,10 @@ mod tests {
     fn newtonian_kicks_are_zero() {
         let k = KeplerWisdomHolman::new(1.0, None, 0.0);
         let mut rate = [[1.0; 1]; 7];
-        k.kick_rate(&mut Block::<7, 1>::from_states(&[k.from_public(&Y)]), &mut rate);
+        k.kick_rate(
+            &mut Block::<7, 1>::from_states(&[k.from_public(&Y)]),
+            &mut rate,
+        );
         assert!((3..6).all(|i| rate[i][0] == 0.0));
     }
 
@@ -282,7 +293,8 @@ mod tests {
         let k = KeplerWisdomHolman::new(1.0, None, 0.0);
         let fall = std::f64::consts::PI / 8f64.sqrt();
         for (h, collides) in [(0.9 * fall, false), (1.1 * fall, true)] {
-            let mut b = Block::<7, 1>::from_states(&[k.from_public(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0])]);
+            let mut b =
+                Block::<7, 1>::from_states(&[k.from_public(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0])]);
             k.drift::<Plain, 1>(&mut b, h);
             let expected = collides.then_some(Fault::Collision);
             assert_eq!(k.fault(&b.lane(0), b.closest[0]), expected, "{h}");
@@ -296,7 +308,12 @@ mod tests {
         let k = KeplerWisdomHolman::new(1.0, None, 0.2);
         let apo = [-1.9, 0.0, 0.0, 0.0, -(0.1f64 / 1.9).sqrt(), 0.0];
         let period = TAU;
-        for (h, passes) in [(0.45 * period, false), (0.55 * period, true), (-0.55 * period, true), (1.4 * period, true)] {
+        for (h, passes) in [
+            (0.45 * period, false),
+            (0.55 * period, true),
+            (-0.55 * period, true),
+            (1.4 * period, true),
+        ] {
             let mut b = Block::<7, 1>::from_states(&[k.from_public(&apo)]);
             k.drift::<Plain, 1>(&mut b, h);
             let r2 = b.s[0][0] * b.s[0][0] + b.s[1][0] * b.s[1][0];
@@ -304,7 +321,11 @@ mod tests {
             let expected = if passes { Some(Fault::Collision) } else { None };
             assert_eq!(k.fault(&b.lane(0), b.closest[0]), expected, "{h}");
             if passes {
-                assert!((b.closest[0].sqrt() - 0.1).abs() < 1e-14, "{h}: q = {}", b.closest[0].sqrt());
+                assert!(
+                    (b.closest[0].sqrt() - 0.1).abs() < 1e-14,
+                    "{h}: q = {}",
+                    b.closest[0].sqrt()
+                );
             }
         }
         // Unbound: the one pericentre, either way round.

@@ -101,6 +101,21 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
     }
 }
 
+/// The fault of a state at squared distance `r2` from its system's singular point, with
+/// `closest` the smallest the kicks met since the last check: a collision within
+/// `radius` first (at r = 0 the force is 0/0 and the state turns NaN too), else any
+/// non-finite value.
+pub fn separation_fault<const N: usize>(s: &[f64; N], r2: f64, closest: f64, radius: f64) -> Option<Fault> {
+    let rc2 = radius * radius;
+    if r2 <= rc2 || closest <= rc2 {
+        Some(Fault::Collision)
+    } else if non_finite(s) {
+        Some(Fault::NonFinite)
+    } else {
+        None
+    }
+}
+
 /// A state is non-finite when any slot is NaN or infinite.
 #[inline]
 pub fn non_finite<const N: usize>(s: &[f64; N]) -> bool {

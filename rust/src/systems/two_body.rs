@@ -5,7 +5,7 @@
 //! total momentum and angular momentum are conserved by each sub-flow.
 
 use super::kepler::cross;
-use super::{non_finite, Fault, SplitHamiltonian};
+use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -117,17 +117,8 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {
-        let d = [s[0] - s[3], s[1] - s[4], s[2] - s[5]];
-        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        let rc2 = self.collision_radius * self.collision_radius;
-        // A collision first: at r = 0 the force is 0/0 and the state turns NaN too.
-        if r2 <= rc2 || closest <= rc2 {
-            Some(Fault::Collision)
-        } else if non_finite(s) {
-            Some(Fault::NonFinite)
-        } else {
-            None
-        }
+        let d = relative(s, 0);
+        separation_fault(s, d[0] * d[0] + d[1] * d[1] + d[2] * d[2], closest, self.collision_radius)
     }
 }
 
