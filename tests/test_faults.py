@@ -202,15 +202,7 @@ def _chunking_cases():
     out = []
     for h in HOSTILES:
         for m in h.system.methods:
-            marks = []
-            if m in TIME_TRANSFORMED and h.label == "force-overflow":
-                marks.append(pytest.mark.xfail(
-                    strict=True,
-                    reason="defect (rust/src/systems/kepler_logh.rs): `closest` records r² only at "
-                    "the drifts, so a step that ends exactly at r = 0 inside a 64-step chunk is "
-                    "missed unless the chunk ends there: status and stop_step depend on "
-                    "save_every / the step count (steps=7 -> collision at 0, steps=8 -> ok)"))
-            out.append(pytest.param(h, m, id=f"{h.id}-{m}", marks=marks))
+            out.append(pytest.param(h, m, id=f"{h.id}-{m}"))
     return out
 
 
@@ -232,6 +224,8 @@ def test_stop_does_not_depend_on_chunking(h: Hostile, method: str) -> None:
         assert np.array_equal(tr.final, first.final)
     assert (sim.status, sim.stop_step) == (first.status, first.stop_step)
     assert np.array_equal(sim.state, first.final)
+    if first.status == "ok":
+        return
     # A run that ends on any step before the stop saw nothing; one that ends after it
     # stops there.
     s = int(first.stop_step)

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _validation as check
 from .analytic import kepler_period, propagate_kepler, state_from_elements
-from .simulation import integrate
+from .simulation import TIME_TRANSFORMED_METHODS, integrate
 from .systems import Kepler
 
 METHODS = ("leapfrog", "yoshida4", "yoshida6", "yoshida8", "rk4")
@@ -70,6 +70,9 @@ def run(
         integrate(system, y0, dt, steps, method)
         seconds = time.perf_counter() - start
         traj = integrate(system, y0, dt, steps, method, monitor=True)
+        # A time-transformed method's dt is a step in its own time: compare at the
+        # physical time it reached.
+        reference = propagate_kepler(system.gm, y0, traj.t[-1]) if method in TIME_TRANSFORMED_METHODS else exact
         rows.append(
             DemoRow(
                 method=method,
@@ -78,7 +81,7 @@ def run(
                 steps_per_second=steps / seconds,
                 max_energy_error=float(traj.max_energy_error),
                 max_angular_momentum_error=float(traj.max_angular_momentum_error),
-                position_error=float(np.linalg.norm(traj.final[:3] - exact[:3])),
+                position_error=float(np.linalg.norm(traj.final[:3] - reference[:3])),
             )
         )
     return rows

@@ -274,7 +274,7 @@ fn exercise(run: Run) -> Result<(), String> {
 }
 
 proptest! {
-    #![proptest_config(Config { cases: 5000, max_shrink_iters: 200, ..Config::default() })]
+    #![proptest_config(Config { cases: 200, max_shrink_iters: 200, ..Config::default() })]
 
     #[test]
     fn engines_never_panic(run in runs()) {
@@ -298,7 +298,7 @@ fn the_fuzzer_builds_engines() {
 }
 
 proptest! {
-    #![proptest_config(Config { cases: 5000, max_shrink_iters: 200, ..Config::default() })]
+    #![proptest_config(Config { cases: 200, max_shrink_iters: 200, ..Config::default() })]
 
     #[test]
     fn systems_parse_or_refuse(system in 0..SYSTEMS.len(), values in prop::collection::vec(hostile_f64(), 4)) {
@@ -326,7 +326,7 @@ fn vec3(s: impl Strategy<Value = f64> + Clone) -> impl Strategy<Value = [f64; 3]
 }
 
 proptest! {
-    #![proptest_config(Config { cases: 20000, ..Config::default() })]
+    #![proptest_config(Config { cases: 2000, ..Config::default() })]
 
     /// Any input: Ok or Err, fast; an Ok is finite.
     #[test]

@@ -1,0 +1,216 @@
+"""Long-horizon accuracy (issue 5): round-off growth and the eccentric-orbit workhorse.
+
+`brouwer`: the relative energy error of 32 orbits (e = 0.1 … 0.5, random orientation and
+phase, a = 1, GM = 1) after N steps, N = 10^5 … 10^8 (quick: … 10^6; standalone --full:
+… 10^9), on half-decade checkpoints of one run per configuration:
+  * method="kepler" (the exact Kepler flow per step: no truncation error at all, only
+    round-off) at dt = P/137;
+  * method="kahanli8" at dt = P/500, a step at which its truncation error in the energy
+    (~3e-16 RMS) is already below round-off;
+each compensated (Kahan summation in every update, the default) and plain. It prints the
+RMS over the orbits of (E − E0)/|E0| at each N and the exponent of a least-squares power
+law through them: Brouwer's law, a random walk, is N^0.5; a biased round-off grows like N.
+
+`logh`: one orbit at e = 0.99 (a = 1, starting at apocentre) over 1000 periods, every
+method at 1000 force evaluations per period (equal cost): logh (1 per step, at ds = S/1000
+where S = GM P/a is the orbit's length in the transformed time), logh4 and yoshida4 (3 per
+step), leapfrog (1 per step); the exact-drift "kepler" at P/1000 for reference (its cost is
+a Kepler solve per step, not a force evaluation); REBOUND WHFast at P/1000 and IAS15
+(adaptive, epsilon 1e-9) where REBOUND is installed. Error: keplerfast's running maximum
+over every step (monitor=True) and the final one; REBOUND's final one.
+
+    python benches/workloads/long_horizon.py [--quick | --full] [--only brouwer,logh]
+
+(or through benches/run.py, which stores the returned dicts in bench.json).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+if __name__ == "__main__":  # standalone: make `peers` and `workloads` importable
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import keplerfast as kf  # noqa: E402
+from peers import PERIOD, make_orbits  # noqa: E402
+from workloads import register  # noqa: E402
+from workloads.common import Context, fmt_e, fmt_s  # noqa: E402
+
+BROUWER_ORBITS = 32
+BROUWER_ECCENTRICITIES = (0.1, 0.5)
+#: (method, steps per period): the exact drift at an arbitrary step, and a small-step
+#: eighth-order splitting whose truncation error is below round-off.
+BROUWER_METHODS = (("kepler", 137), ("kahanli8", 500))
+
+LOGH_E = 0.99
+LOGH_PERIODS = 1000
+LOGH_FORCES_PER_PERIOD = 1000
+
+
+def brouwer_orbits() -> np.ndarray:
+    """32 orbits, e evenly spread over 0.1 … 0.5, each its own random orientation and phase."""
+    es = np.linspace(*BROUWER_ECCENTRICITIES, BROUWER_ORBITS)
+    return np.concatenate([make_orbits(1, e=float(e), seed=1000 + i) for i, e in enumerate(es)])
+
+
+def checkpoints(max_exponent: int) -> list[int]:
+    """N = 10^5, 10^5.5, …, 10^max_exponent (rounded to integers)."""
+    return [int(round(10 ** (k / 2))) for k in range(10, 2 * max_exponent + 1)]
+
+
+def power_law_exponent(n: list[int], err: list[float]) -> float:
+    """The slope of log(err) against log(N), least squares."""
+    return float(np.polyfit(np.log(n), np.log(err), 1)[0])
+
+
+def _rms_energy_error(system: kf.Kepler, e0: np.ndarray, y: np.ndarray) -> float:
+    de = (system.energy(y) - e0) / np.abs(e0)
+    return float(np.sqrt(np.mean(de**2)))
+
+
+def brouwer(ctx: Context, full: bool = False) -> dict[str, Any]:
+    """Energy error against N for the exact Kepler drift and a small-step splitting."""
+    max_exponent = 6 if ctx.quick else (9 if full else 8)
+    ns = checkpoints(max_exponent)
+    y0 = brouwer_orbits()
+    system = kf.Kepler(1.0)
+    e0 = system.energy(y0)
+    threads = max(ctx.threads)
+    ctx.say(f"  {BROUWER_ORBITS} orbits, e = {BROUWER_ECCENTRICITIES[0]} … {BROUWER_ECCENTRICITIES[1]}, "
+            f"N up to 10^{max_exponent}, {threads} thread(s); RMS over the orbits of (E − E0)/|E0|")
+    runs = []
+    for method, per_period in BROUWER_METHODS:
+        for compensated in (True, False):
+            sim = kf.Simulation(system, y0, PERIOD / per_period, method, compensated=compensated)
+            errors = []
+            t0 = time.perf_counter()
+            for n in ns:
+                sim.step(n - sim.steps_done, threads=threads)
+                errors.append(_rms_energy_error(system, e0, sim.state))
+            seconds = time.perf_counter() - t0
+            runs.append({
+                "method": method, "dt": PERIOD / per_period, "compensated": compensated,
+                "N": ns, "rms_energy_error": errors, "exponent": power_law_exponent(ns, errors),
+                "seconds": seconds,
+            })
+    columns = ["N"] + [f"{r['method']} {'comp' if r['compensated'] else 'plain'}" for r in runs]
+    rows = [[f"{n:.1e}"] + [fmt_e(r["rms_energy_error"][i]) for r in runs] for i, n in enumerate(ns)]
+    rows.append(["exponent"] + [f"{r['exponent']:.2f}" for r in runs])
+    rows.append(["wall"] + [fmt_s(r["seconds"]) for r in runs])
+    ctx.table(columns, rows)
+    targets = []
+    for r in runs:
+        if r["compensated"]:
+            targets.append(ctx.target(
+                f"{r['method']} compensated: round-off follows Brouwer's law, |exponent − 0.5| ≤ 0.15",
+                value=abs(r["exponent"] - 0.5), limit=0.15, shown=f"exponent {r['exponent']:.2f}"))
+    for method, _ in BROUWER_METHODS:
+        comp, plain = (next(r for r in runs if r["method"] == method and r["compensated"] is c) for c in (True, False))
+        ratio = comp["rms_energy_error"][-1] / plain["rms_energy_error"][-1]
+        targets.append(ctx.target(
+            f"{method}: compensated summation lowers the error at N = {ns[-1]:.0e} (compensated/plain < 1)",
+            value=ratio, limit=1.0, shown=f"{ratio:.2g}"))
+    return {"orbits": BROUWER_ORBITS, "eccentricities": list(BROUWER_ECCENTRICITIES), "threads": threads,
+            "runs": runs, "targets": targets}
+
+
+def logh_orbit() -> np.ndarray:
+    """The e = 0.99 orbit (a = 1, GM = 1) at apocentre, in the x-y plane."""
+    e = LOGH_E
+    return np.array([-(1.0 + e), 0.0, 0.0, 0.0, -math.sqrt((1.0 - e) / (1.0 + e)), 0.0])
+
+
+def logh(ctx: Context) -> dict[str, Any]:
+    """e = 0.99 over 1000 periods at equal cost: logh vs leapfrog, yoshida4 and REBOUND."""
+    y0 = logh_orbit()
+    periods = LOGH_PERIODS
+    forces = LOGH_FORCES_PER_PERIOD
+    # The orbit's length in the transformed time: ∫ U dt = GM P ⟨1/r⟩ = GM P / a.
+    s_period = PERIOD
+    # (label, method, step, forces per step)
+    configs = [
+        ("logh", "logh", s_period / forces, 1),
+        ("logh4", "logh4", 3 * s_period / forces, 3),
+        ("leapfrog", "leapfrog", PERIOD / forces, 1),
+        ("yoshida4", "yoshida4", 3 * PERIOD / forces, 3),
+        ("kepler (exact drift)", "kepler", PERIOD / forces, 0),
+    ]
+    rows, results = [], []
+    for label, method, dt, per_step in configs:
+        steps = periods * forces // max(per_step, 1)
+        m = ctx.time_kf(y0, dt, steps, method=method, compensated=True, monitor=True, label=label)
+        t_end = kf.integrate(kf.Kepler(1.0), y0, dt, steps, method=method).t
+        results.append({"label": label, "method": method, "dt": dt, "steps": steps, "seconds": m.seconds,
+                        "max_energy_error": m.max_energy_error, "final_energy_error": m.final_energy_error,
+                        "periods_reached": float(np.asarray(t_end)[-1] / PERIOD)})
+        rows.append([label, steps, f"{dt:.3g}", fmt_e(m.max_energy_error), fmt_e(m.final_energy_error),
+                     fmt_s(m.seconds)])
+    for label, name, kw in [("REBOUND WHFast", "rebound-whfast-loop", {}),
+                            ("REBOUND IAS15", "rebound-ias15", {})]:
+        steps = periods * forces
+        m = ctx.peer(name, y0[None, :], steps, PERIOD / forces, label=label, **kw)
+        if m is None:
+            continue
+        results.append({"label": label, "peer": name, "dt": PERIOD / forces, "steps": steps,
+                        "seconds": m.seconds, "final_energy_error": m.final_energy_error, "info": m.info})
+        shown_steps = m.info.get("ias15_steps_median", steps)
+        rows.append([label, int(shown_steps), f"{PERIOD / forces:.3g}" if name != "rebound-ias15" else "adaptive",
+                     "-", fmt_e(m.final_energy_error), fmt_s(m.seconds)])
+    ctx.say(f"  e = {LOGH_E}, {periods} periods, {forces} force evaluations per period "
+            f"(logh: dt is the step in the transformed time)")
+    ctx.table(["method", "steps", "dt", "max |dE/E|", "final |dE/E|", "wall"], rows)
+    logh_row = results[0]
+    others = {r["label"]: r["max_energy_error"] for r in results[2:4]}
+    targets = [ctx.target("logh: max relative energy error over 1000 periods at e = 0.99 ≤ 1e-10",
+                          value=logh_row["max_energy_error"], limit=1e-10)]
+    for label, err in others.items():
+        ratio = logh_row["max_energy_error"] / err
+        targets.append(ctx.target(f"logh beats {label} at equal cost (error ratio < 1)", value=ratio, limit=1.0,
+                                  shown=f"{ratio:.1e}"))
+    return {"e": LOGH_E, "periods": periods, "forces_per_period": forces, "runs": results, "targets": targets}
+
+
+register("brouwer", "energy error vs N to 10^8 steps: exact Kepler drift and kahanli8, compensated vs plain",
+         order=60)(brouwer)
+register("logh", "e = 0.99, 1000 periods at equal cost: logh vs leapfrog, yoshida4, REBOUND WHFast/IAS15",
+         order=61)(logh)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import json
+    from pathlib import Path
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    size = ap.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="N up to 10^6 (a smoke run)")
+    size.add_argument("--full", action="store_true", help="N up to 10^9 (hours)")
+    ap.add_argument("--only", default="brouwer,logh", help="comma-separated: brouwer, logh")
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", type=Path, default=None, help="write the figures to OUT/long_horizon.json")
+    args = ap.parse_args(argv)
+    ctx = Context(quick=args.quick, threads=[args.threads], out=args.out or Path("."))
+    wanted = [w.strip() for w in args.only.split(",") if w.strip()]
+    results: dict[str, Any] = {}
+    for name in wanted:
+        ctx.say(f"=== {name} ===")
+        if name == "brouwer":
+            results[name] = brouwer(ctx, full=args.full)
+        elif name == "logh":
+            results[name] = logh(ctx)
+        else:
+            ap.error(f"unknown workload {name!r}")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "long_horizon.json").write_text(json.dumps(ctx.jsonable(results), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
