@@ -247,7 +247,6 @@ def test_plot_of_a_file_that_is_not_a_run_output(tmp_path: Path) -> None:
 
 
 def test_plot_command_writes_a_png(tmp_path: Path) -> None:
-    pytest.importorskip("matplotlib")
     out = tmp_path / "k.npz"
     keplerfast("run", "kepler", "--elements", "1,0.5,0,0,0,0", "--dt", "0.01", "--steps", "700", "--save-every", "5", "-o", out)
     for kind in ("orbit", "potential", "energy"):

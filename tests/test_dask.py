@@ -12,9 +12,9 @@ import pytest
 import keplerfast as kf
 from keplerfast import _catalog
 
-da = pytest.importorskip("dask.array")
-distributed = pytest.importorskip("distributed")
-kd = pytest.importorskip("keplerfast.dask")
+import dask.array as da  # noqa: E402  (the test extra installs dask)
+import distributed  # noqa: E402
+import keplerfast.dask as kd  # noqa: E402
 
 FIELDS = ("t", "y", "final", "status", "stop_step", "max_energy_error", "max_angular_momentum_error")
 

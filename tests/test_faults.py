@@ -370,8 +370,6 @@ def test_state_at_the_singularity_stops_at_once_or_is_refused() -> None:
 
 def test_state_too_large_for_internal_coordinates_is_refused() -> None:
     """h = r² φ̇ of r = 1e306 overflows: a clear ValueError, not an orbit that starts NaN."""
-    if not hasattr(kf, "RadialKepler"):
-        pytest.skip("RadialKepler has not landed yet")
     with pytest.raises(ValueError, match="y0"):
         kf.integrate(kf.RadialKepler(), [[1.0, 0, 0, 1.0], [1e306, 0, 1e306, 0.5]], 1.0, 10)
 

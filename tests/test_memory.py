@@ -205,9 +205,7 @@ def test_quantities_inputs_untouched_outputs_fresh(case, name, layout) -> None:
 
 
 def test_from_relative_untouched_and_fresh() -> None:
-    tb = next((c for c in CASES if c.cls_name == "TwoBody"), None)
-    if tb is None:
-        pytest.skip("TwoBody has not landed yet")
+    tb = next(c for c in CASES if c.cls_name == "TwoBody")
     parts = [np.random.default_rng(k).normal(size=(3, 3)) for k in range(4)]
     assert_untouched_and_unaliased(parts, lambda: tb.make().from_relative(*parts))
 
@@ -251,9 +249,6 @@ def test_analytic_inputs_untouched_outputs_fresh(call, layout) -> None:
 
 
 def test_pendulum_tools_inputs_untouched_outputs_fresh() -> None:
-    for name in ("pendulum_period", "small_angle_period", "conical_pendulum"):
-        if not hasattr(kf, name):
-            pytest.skip(f"{name} has not landed yet")
     length = np.array([1.0, 2.0, 0.5])
     g = np.array([9.81, 9.81, 1.0])
     amp = np.array([0.1, 1.0, 3.0])

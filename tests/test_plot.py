@@ -11,7 +11,7 @@ import pytest
 
 import keplerfast as kf
 
-matplotlib = pytest.importorskip("matplotlib")
+import matplotlib  # noqa: E402  (the test extra installs matplotlib)
 matplotlib.use("Agg")
 from matplotlib.image import imread  # noqa: E402
 

@@ -19,7 +19,6 @@ Y0 = [0.4, 0.0, 0.0, 0.0, 2.0, 0.0]  # e = 0.6, a = 1, at pericentre
 
 
 def test_progress_bar_changes_no_result(capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("tqdm")
     kwargs = dict(dt=1e-3, steps=30_001, method="yoshida6", save_every=1_000, monitor=True)
     quiet = kf.integrate(kf.Kepler(), Y0, **kwargs)
     capsys.readouterr()

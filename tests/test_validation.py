@@ -567,14 +567,11 @@ def test_analytic_wrong_types(fn, args, name, exc) -> None:
         fn(*args)
 
 
-# Pendulum tools (API.md "Analytic tools"); skipped until they land.
+# Pendulum tools (API.md "Analytic tools").
 
 
 def _need(name: str):
-    fn = getattr(kf, name, None)
-    if fn is None:
-        pytest.skip(f"keplerfast.{name} has not landed yet")
-    return fn
+    return getattr(kf, name)
 
 
 PERIOD_BAD = [
