@@ -37,6 +37,7 @@
 //! `Kepler`, or of `KeplerRelativistic` with c).
 
 use super::kepler::cross;
+use super::kepler_relativistic::relativistic_energy;
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 
@@ -75,8 +76,7 @@ impl KeplerLogH {
     /// The physical energy ½v² − U of one lane.
     #[inline(always)]
     fn physical_energy(&self, r2: f64, v2: f64, h2: f64) -> f64 {
-        let r = r2.sqrt();
-        0.5 * v2 - self.gm / r * (1.0 + h2 * self.inv_c2() / r2)
+        relativistic_energy(self.gm, self.inv_c2(), r2, v2, h2)
     }
 
     /// ∇U/U = −r/r² · f: the factor −f/r² of r (f = 1 when Newtonian).

@@ -103,9 +103,8 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
         let inv_c2 = 1.0 / (self.c * self.c);
         std::array::from_fn(|l| {
             let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
-            let r = r2.sqrt();
             let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
-            0.5 * v2 - self.gm / r * (1.0 + s[H2][l] * inv_c2 / r2)
+            relativistic_energy(self.gm, inv_c2, r2, v2, s[H2][l])
         })
     }
 
@@ -126,6 +125,13 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
         let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
         separation_fault(s, r2, closest, self.collision_radius)
     }
+}
+
+/// The conserved energy ½v² − GM/r − GM h²/(c² r³) of one state, from r², v², h² and
+/// 1/c² (zero: Newtonian). Shared by every split of the relativistic Kepler problem.
+#[inline(always)]
+pub(crate) fn relativistic_energy(gm: f64, inv_c2: f64, r2: f64, v2: f64, h2: f64) -> f64 {
+    0.5 * v2 - gm / r2.sqrt() * (1.0 + h2 * inv_c2 / r2)
 }
 
 #[cfg(test)]

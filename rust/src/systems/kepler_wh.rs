@@ -28,6 +28,7 @@
 use std::f64::consts::TAU;
 
 use super::kepler::cross;
+use super::kepler_relativistic::relativistic_energy;
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::analytic::universal::{lagrange_coefficients, SolverError};
 use crate::lanes::{Block, Lanes, Update};
@@ -194,9 +195,8 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
         let inv_c2 = self.inv_c2();
         std::array::from_fn(|l| {
             let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
-            let r = r2.sqrt();
             let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
-            0.5 * v2 - self.gm / r * (1.0 + s[H2][l] * inv_c2 / r2)
+            relativistic_energy(self.gm, inv_c2, r2, v2, s[H2][l])
         })
     }
 
