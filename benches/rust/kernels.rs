@@ -30,8 +30,11 @@ const DT: f64 = 2.0 * PI / 1000.0; // P/1000 for a = 1, G·M = 1
 const METHODS: [&str; 2] = ["leapfrog", "yoshida4"];
 
 fn kepler() -> SystemSpec {
-    SystemSpec::parse("Kepler", &[("gm".into(), 1.0), ("collision_radius".into(), 0.0)])
-        .expect("Kepler system")
+    SystemSpec::parse(
+        "Kepler",
+        &[("gm".into(), 1.0), ("collision_radius".into(), 0.0)],
+    )
+    .expect("Kepler system")
 }
 
 /// xorshift64*: a reproducible uniform in [0, 1) without a dependency.
@@ -80,7 +83,9 @@ fn orbits(n: usize, seed: u64) -> Vec<f64> {
 }
 
 fn thread_counts() -> Vec<usize> {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     if cores >= 2 {
         vec![1, 2]
     } else {
@@ -88,13 +93,7 @@ fn thread_counts() -> Vec<usize> {
     }
 }
 
-fn bench_case(
-    c: &mut Criterion,
-    group_name: &str,
-    n: usize,
-    steps: u64,
-    threads: &[usize],
-) {
+fn bench_case(c: &mut Criterion, group_name: &str, n: usize, steps: u64, threads: &[usize]) {
     let system = kepler();
     let y = orbits(n, 0x6b65_706c_6572);
     let mut group = c.benchmark_group(group_name);
@@ -119,7 +118,10 @@ fn bench_case(
                 });
                 let mut state = vec![0.0; y.len()];
                 engine.states(&mut state);
-                assert!(state.iter().all(|v| v.is_finite()), "{method}: non-finite state");
+                assert!(
+                    state.iter().all(|v| v.is_finite()),
+                    "{method}: non-finite state"
+                );
             }
         }
     }

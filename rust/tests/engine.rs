@@ -5,7 +5,11 @@ use keplerfast::analytic::universal;
 use keplerfast::registry::SystemSpec;
 
 fn kepler_with_collision_radius(radius: f64) -> SystemSpec {
-    SystemSpec::parse("Kepler", &[("gm".into(), 1.0), ("collision_radius".into(), radius)]).unwrap()
+    SystemSpec::parse(
+        "Kepler",
+        &[("gm".into(), 1.0), ("collision_radius".into(), radius)],
+    )
+    .unwrap()
 }
 
 fn kepler() -> SystemSpec {
@@ -20,7 +24,9 @@ fn orbit(e: f64, tilt: f64) -> [f64; 6] {
 }
 
 fn batch(n: usize) -> Vec<f64> {
-    (0..n).flat_map(|i| orbit(0.7 * i as f64 / n as f64, 0.1 * i as f64)).collect()
+    (0..n)
+        .flat_map(|i| orbit(0.7 * i as f64 / n as f64, 0.1 * i as f64))
+        .collect()
 }
 
 fn run(method: &str, y: &[f64], dt: f64, steps: u64, threads: Option<usize>) -> Vec<f64> {
@@ -39,7 +45,11 @@ fn batch_equals_solo_bit_for_bit_at_any_thread_count() {
         assert_eq!(together, run(method, &y, 0.01, 700, Some(1)), "{method}");
         for i in [0, 13, 44] {
             let alone = run(method, &y[6 * i..6 * i + 6], 0.01, 700, None);
-            assert_eq!(&together[6 * i..6 * i + 6], &alone[..], "{method} orbit {i}");
+            assert_eq!(
+                &together[6 * i..6 * i + 6],
+                &alone[..],
+                "{method} orbit {i}"
+            );
         }
     }
 }
@@ -50,7 +60,11 @@ fn symmetric_methods_are_reversible() {
     for method in ["leapfrog", "yoshida4", "yoshida6", "yoshida8"] {
         let there = run(method, &y, 0.004, 2500, None);
         let back = run(method, &there, -0.004, 2500, None);
-        let worst = y.iter().zip(&back).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let worst = y
+            .iter()
+            .zip(&back)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(worst < 1e-11, "{method}: {worst}");
     }
 }
@@ -81,13 +95,18 @@ fn a_plunging_orbit_stops_alone_and_the_others_are_untouched() {
     let status = e.statuses();
     assert!(status[3].is_some(), "the plunging orbit must stop");
     let (_, step) = status[3].unwrap();
-    assert!((10_000..11_200).contains(&step), "stopped after {step} steps");
+    assert!(
+        (10_000..11_200).contains(&step),
+        "stopped after {step} steps"
+    );
     let mut out = vec![0.0; y.len()];
     e.states(&mut out);
     assert!(out[18..24].iter().all(|v| v.is_finite()));
     for i in [0, 2, 4, 9] {
         assert!(status[i].is_none());
-        let mut alone = spec.engine("leapfrog", 1e-4, true, false, &y[6 * i..6 * i + 6]).unwrap();
+        let mut alone = spec
+            .engine("leapfrog", 1e-4, true, false, &y[6 * i..6 * i + 6])
+            .unwrap();
         alone.advance(20_000, 0, &mut [], 0, 0, None).unwrap();
         let mut solo = [0.0; 6];
         alone.states(&mut solo);

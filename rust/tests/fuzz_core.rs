@@ -15,7 +15,11 @@ use proptest::test_runner::Config;
 
 /// Runs `f` on another thread and fails (rather than hangs) if it takes longer than
 /// `limit`; a panic inside `f` fails the test with its message.
-fn within<T: Send + 'static>(limit: Duration, what: String, f: impl FnOnce() -> T + Send + 'static) -> T {
+fn within<T: Send + 'static>(
+    limit: Duration,
+    what: String,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> T {
     let (tx, rx) = mpsc::channel();
     let handle = std::thread::spawn(move || {
         let _ = tx.send(f());
@@ -25,7 +29,9 @@ fn within<T: Send + 'static>(limit: Duration, what: String, f: impl FnOnce() -> 
             handle.join().expect("worker finished");
             v
         }
-        Err(mpsc::RecvTimeoutError::Timeout) => panic!("{what}: no result after {limit:?} (infinite loop?)"),
+        Err(mpsc::RecvTimeoutError::Timeout) => {
+            panic!("{what}: no result after {limit:?} (infinite loop?)")
+        }
         Err(mpsc::RecvTimeoutError::Disconnected) => match handle.join() {
             Err(p) => std::panic::resume_unwind(p),
             Ok(()) => unreachable!("sender dropped without sending"),
@@ -159,7 +165,9 @@ fn exercise(run: Run) -> Result<(), String> {
     };
     // A parsed system has every parameter in its domain.
     for (k, v) in &run.params {
-        if ["gm", "c", "length", "mass", "m1", "m2", "G"].contains(&k.as_str()) && !(v.is_finite() && *v > 0.0) {
+        if ["gm", "c", "length", "mass", "m1", "m2", "G"].contains(&k.as_str())
+            && !(v.is_finite() && *v > 0.0)
+        {
             return Err(format!("{name}: accepted {k} = {v}"));
         }
         if k == "g" && !v.is_finite() {
@@ -176,21 +184,32 @@ fn exercise(run: Run) -> Result<(), String> {
     // A time-transformed method takes the physical time as one more value per state.
     let (public, dim) = (spec.public_dim(), spec.state_dim(&method));
     let y: Vec<f64> = if dim == public + 1 && run.y.len() % public == 0 {
-        run.y.chunks(public).flat_map(|row| row.iter().copied().chain([0.0])).collect()
+        run.y
+            .chunks(public)
+            .flat_map(|row| row.iter().copied().chain([0.0]))
+            .collect()
     } else {
         run.y.clone()
     };
     let run = Run { y, ..run };
-    let mut engine: Box<dyn Engine> = match spec.engine(&method, run.dt, run.compensated, run.monitor, &run.y) {
-        Ok(e) => e,
-        Err(_) => return Ok(()),
-    };
+    let mut engine: Box<dyn Engine> =
+        match spec.engine(&method, run.dt, run.compensated, run.monitor, &run.y) {
+            Ok(e) => e,
+            Err(_) => return Ok(()),
+        };
     // Built: the inputs were valid.
     if !(run.dt.is_finite() && run.dt != 0.0) || run.y.is_empty() || run.y.len() % dim != 0 {
-        return Err(format!("engine built with dt = {} and {} values", run.dt, run.y.len()));
+        return Err(format!(
+            "engine built with dt = {} and {} values",
+            run.dt,
+            run.y.len()
+        ));
     }
     if engine.public_dim() != dim {
-        return Err(format!("engine of {} values per state, state_dim says {dim}", engine.public_dim()));
+        return Err(format!(
+            "engine of {} values per state, state_dim says {dim}",
+            engine.public_dim()
+        ));
     }
     if !run.y.iter().all(|v| v.is_finite()) {
         return Err("engine built from non-finite states".into());
@@ -202,11 +221,25 @@ fn exercise(run: Run) -> Result<(), String> {
     if engine.advance(3, 1, &mut wrong, 3, 0, run.threads).is_ok() {
         return Err("advance accepted a wrong-sized output buffer".into());
     }
-    if engine.advance(3, 1, &mut vec![0.0; n * 3 * dim], 3, usize::MAX, run.threads).is_ok() {
+    if engine
+        .advance(
+            3,
+            1,
+            &mut vec![0.0; n * 3 * dim],
+            3,
+            usize::MAX,
+            run.threads,
+        )
+        .is_ok()
+    {
         return Err("advance accepted a row offset past the buffer".into());
     }
     let steps_before = engine.steps_done();
-    let rows = if run.save_every == 0 { 0 } else { (run.steps / run.save_every) as usize };
+    let rows = if run.save_every == 0 {
+        0
+    } else {
+        (run.steps / run.save_every) as usize
+    };
     let mut out = vec![f64::NAN; n * rows * dim];
     match engine.advance(run.steps, run.save_every, &mut out, rows, 0, run.threads) {
         Ok(()) => {}
@@ -249,10 +282,16 @@ fn exercise(run: Run) -> Result<(), String> {
     let mut again = spec
         .engine(&method, run.dt, run.compensated, run.monitor, &run.y)
         .map_err(|e| format!("second build failed: {e}"))?;
-    again.restore(&snap).map_err(|e| format!("restore of a snapshot failed: {e}"))?;
+    again
+        .restore(&snap)
+        .map_err(|e| format!("restore of a snapshot failed: {e}"))?;
     let mut states2 = vec![0.0; n * dim];
     again.states(&mut states2);
-    if states.iter().zip(&states2).any(|(a, b)| a.to_bits() != b.to_bits()) {
+    if states
+        .iter()
+        .zip(&states2)
+        .any(|(a, b)| a.to_bits() != b.to_bits())
+    {
         return Err("restore did not reproduce the states".into());
     }
     let _ = again.restore(&snap[..snap.len().saturating_sub(1)]);
@@ -288,13 +327,19 @@ proptest! {
 fn the_fuzzer_builds_engines() {
     // The property above, again, counting how many of its cases got as far as an engine.
     let before = BUILT.load(std::sync::atomic::Ordering::Relaxed);
-    let mut runner = proptest::test_runner::TestRunner::new(Config { cases: 100, ..Config::default() });
-    runner.run(&runs(), |run| {
-        exercise(run).map_err(TestCaseError::fail)
-    }).unwrap();
+    let mut runner = proptest::test_runner::TestRunner::new(Config {
+        cases: 100,
+        ..Config::default()
+    });
+    runner
+        .run(&runs(), |run| exercise(run).map_err(TestCaseError::fail))
+        .unwrap();
     let built = BUILT.load(std::sync::atomic::Ordering::Relaxed) - before;
     // Other tests may build engines concurrently; this one alone accounts for >= 25.
-    assert!(built >= 25, "only {built} of 100 fuzz cases built an engine");
+    assert!(
+        built >= 25,
+        "only {built} of 100 fuzz cases built an engine"
+    );
 }
 
 proptest! {

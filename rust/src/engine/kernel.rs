@@ -263,7 +263,9 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         let mut parked = false;
         for lane in 0..bs.lanes {
             if bs.running(lane)
-                && (sys.fault(&bs.block.lane(lane), bs.block.closest[lane]).is_some()
+                && (sys
+                    .fault(&bs.block.lane(lane), bs.block.closest[lane])
+                    .is_some()
                     || sys.on_collision_course(&start.block.lane(lane)))
             {
                 let stop = replay_lane::<S, U, N, L>(

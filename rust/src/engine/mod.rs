@@ -143,8 +143,14 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         } else {
             (steps / save_every) as usize
         };
-        let fits = row_offset.checked_add(rows).is_some_and(|end| end <= rows_total)
-            && self.n.checked_mul(rows_total).and_then(|v| v.checked_mul(dim)) == Some(out.len());
+        let fits = row_offset
+            .checked_add(rows)
+            .is_some_and(|end| end <= rows_total)
+            && self
+                .n
+                .checked_mul(rows_total)
+                .and_then(|v| v.checked_mul(dim))
+                == Some(out.len());
         if !fits {
             return Err(invalid(
                 "advance: the output buffer does not fit the saved states",

@@ -105,13 +105,28 @@ fn symmetric_splitting(name: &'static str, order: u32, kicks: &[f64], drifts: &[
     };
     let (kick_seq, drift_seq) = if kicks.len() == drifts.len() + 1 {
         let middle_kick = 1.0 - 2.0 * kicks.iter().sum::<f64>();
-        (mirror(kicks, Some(middle_kick)), mirror(&closing(drifts), None))
+        (
+            mirror(kicks, Some(middle_kick)),
+            mirror(&closing(drifts), None),
+        )
     } else {
-        assert_eq!(kicks.len(), drifts.len(), "{name}: malformed coefficient table");
+        assert_eq!(
+            kicks.len(),
+            drifts.len(),
+            "{name}: malformed coefficient table"
+        );
         let middle_drift = 1.0 - 2.0 * drifts.iter().sum::<f64>();
-        (mirror(&closing(kicks), None), mirror(drifts, Some(middle_drift)))
+        (
+            mirror(&closing(kicks), None),
+            mirror(drifts, Some(middle_drift)),
+        )
     };
-    Splitting { name, order, kicks: kick_seq, drifts: drift_seq }
+    Splitting {
+        name,
+        order,
+        kicks: kick_seq,
+        drifts: drift_seq,
+    }
 }
 
 /// Blanes & Moan 2002 (J. Comput. Appl. Math. 142, 313), Table 3, SRKN₆ᵇ: a
@@ -121,7 +136,11 @@ fn blanes_moan4() -> Splitting {
     symmetric_splitting(
         "blanesmoan4",
         4,
-        &[0.082_984_406_417_405_2, 0.396_309_801_498_368, -0.039_056_304_922_348_6],
+        &[
+            0.082_984_406_417_405_2,
+            0.396_309_801_498_368,
+            -0.039_056_304_922_348_6,
+        ],
         &[0.245_298_957_184_271, 0.604_872_665_711_080],
     )
 }
@@ -177,8 +196,14 @@ pub fn kepler_splittings() -> Vec<Splitting> {
             drifts: vec![1.0],
         },
         Splitting::from_leapfrog_weights("wh", 2, &[1.0]),
-        Splitting { name: "wh4", ..yoshida4() },
-        Splitting { name: "wh6", ..yoshida6() },
+        Splitting {
+            name: "wh4",
+            ..yoshida4()
+        },
+        Splitting {
+            name: "wh6",
+            ..yoshida6()
+        },
     ]
 }
 
@@ -187,7 +212,10 @@ pub fn kepler_splittings() -> Vec<Splitting> {
 pub fn logh_splittings() -> Vec<Splitting> {
     vec![
         Splitting::from_leapfrog_weights("logh", 2, &[1.0]),
-        Splitting { name: "logh4", ..yoshida4() },
+        Splitting {
+            name: "logh4",
+            ..yoshida4()
+        },
     ]
 }
 
@@ -229,7 +257,11 @@ mod tests {
             // "kepler" drifts alone; every other one kicks with total weight 1.
             let expected_kicks = if s.name == "kepler" { 0.0 } else { 1.0 };
             assert_eq!(s.kicks.len(), s.drifts.len() + 1, "{}", s.name);
-            assert!((kicks - expected_kicks).abs() < 1e-14 && (drifts - 1.0).abs() < 1e-14, "{}", s.name);
+            assert!(
+                (kicks - expected_kicks).abs() < 1e-14 && (drifts - 1.0).abs() < 1e-14,
+                "{}",
+                s.name
+            );
             assert!(s.kicks.iter().eq(s.kicks.iter().rev()), "{}", s.name);
             assert!(s.drifts.iter().eq(s.drifts.iter().rev()), "{}", s.name);
         }

@@ -20,17 +20,6 @@ impl ScaledSplitting {
     }
 }
 
-#[inline(always)]
-fn kick<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
-    b: &mut Block<N, L>,
-    rate: &[Lanes<L>; N],
-    h: f64,
-) {
-    for &k in S::KICKED {
-        add_scaled::<U, N, L>(b, k, h, &rate[k]);
-    }
-}
-
 /// One step of a splitting. On entry `rate` holds the kick rate at the current
 /// coordinates; on exit it holds the rate at the new ones, ready for the next step.
 #[inline(always)]
@@ -40,13 +29,14 @@ pub fn splitting_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L
     b: &mut Block<N, L>,
     rate: &mut [Lanes<L>; N],
 ) {
+    // kick drift | rate kick drift | … | rate kick: each group one pass where the system
+    // fuses it, so a leapfrog step reads and writes the block twice, not four times.
     let m = c.drifts.len();
-    for i in 0..m {
-        kick::<S, U, N, L>(b, rate, c.kicks[i]);
-        sys.drift::<U, L>(b, c.drifts[i]);
-        sys.kick_rate(b, rate);
+    sys.kick_drift::<U, L>(b, rate, c.kicks[0], c.drifts[0]);
+    for i in 1..m {
+        sys.rate_kick_drift::<U, L>(b, rate, c.kicks[i], Some(c.drifts[i]));
     }
-    kick::<S, U, N, L>(b, rate, c.kicks[m]);
+    sys.rate_kick_drift::<U, L>(b, rate, c.kicks[m], None);
 }
 
 /// One classical Runge–Kutta step; the final combination goes through the update policy.

@@ -205,7 +205,10 @@ fn propagate_kepler<'py>(
         contiguous(y0.as_slice(), "y0")?,
         contiguous(t.as_slice(), "t")?,
     );
-    let mut out = zeroed(n.checked_mul(k).and_then(|nk| nk.checked_mul(6)), "propagate_kepler")?;
+    let mut out = zeroed(
+        n.checked_mul(k).and_then(|nk| nk.checked_mul(6)),
+        "propagate_kepler",
+    )?;
     let failed = py.detach(|| crate::analytic::propagate_batch(gm, ys, ts, &mut out));
     Ok((PyArray1::from_vec(py, out).reshape([n, k, 6])?, failed))
 }

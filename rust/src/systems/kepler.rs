@@ -58,6 +58,54 @@ impl SplitHamiltonian<6> for Kepler {
         }
     }
 
+    // The two fused stages of every splitting step: the same per-lane arithmetic as
+    // kick, drift and kick_rate in turn, in one pass over the lanes.
+    #[inline(always)]
+    fn kick_drift<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<6, L>,
+        rate: &[Lanes<L>; 6],
+        h_kick: f64,
+        h_drift: f64,
+    ) {
+        let (r, v) = b.s.split_at_mut(3);
+        let (cr, cv) = b.comp.split_at_mut(3);
+        for l in 0..L {
+            for i in 0..3 {
+                U::add(&mut v[i][l], &mut cv[i][l], h_kick * rate[3 + i][l]);
+                U::add(&mut r[i][l], &mut cr[i][l], h_drift * v[i][l]);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn rate_kick_drift<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<6, L>,
+        rate: &mut [Lanes<L>; 6],
+        h_kick: f64,
+        h_drift: Option<f64>,
+    ) {
+        let (r, v) = b.s.split_at_mut(3);
+        let (cr, cv) = b.comp.split_at_mut(3);
+        // A loop-invariant branch: the compiler writes the loop once for each case.
+        let (drifting, h) = (h_drift.is_some(), h_drift.unwrap_or(0.0));
+        for l in 0..L {
+            let r2 = r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l];
+            b.closest[l] = b.closest[l].min(r2);
+            let k = -self.gm / (r2 * r2.sqrt());
+            for i in 0..3 {
+                rate[3 + i][l] = k * r[i][l];
+                U::add(&mut v[i][l], &mut cv[i][l], h_kick * rate[3 + i][l]);
+            }
+            if drifting {
+                for i in 0..3 {
+                    U::add(&mut r[i][l], &mut cr[i][l], h * v[i][l]);
+                }
+            }
+        }
+    }
+
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 6], ds: &mut [Lanes<L>; 6]) {
         for l in 0..L {
@@ -104,7 +152,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Radial to round-off, |r × v| ≤ 64 ε |r| |v|: an orbit that falls straight in.
 pub(crate) fn radial(r: &[f64], v: &[f64]) -> bool {
-    let h = [r[1] * v[2] - r[2] * v[1], r[2] * v[0] - r[0] * v[2], r[0] * v[1] - r[1] * v[0]];
+    let h = [
+        r[1] * v[2] - r[2] * v[1],
+        r[2] * v[0] - r[0] * v[2],
+        r[0] * v[1] - r[1] * v[0],
+    ];
     let tolerance = 64.0 * f64::EPSILON;
     dot(&h, &h) <= tolerance * tolerance * dot(r, r) * dot(v, v)
 }
@@ -130,4 +182,91 @@ pub(crate) fn cross<const N: usize, const L: usize>(
         h[2][l] = x * vy - y * vx;
     }
     h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrators::compositions::splittings;
+    use crate::integrators::stepper::{splitting_step, ScaledSplitting};
+    use crate::lanes::{Compensated, Plain};
+
+    /// Kepler without its fused stages: the trait's sub-flows one after another.
+    #[derive(Clone)]
+    struct Unfused(Kepler);
+
+    impl SplitHamiltonian<6> for Unfused {
+        const PUBLIC_DIM: usize = 6;
+        const KICKED: &'static [usize] = <Kepler as SplitHamiltonian<6>>::KICKED;
+        const HAS_ANGULAR_MOMENTUM: bool = true;
+        fn from_public(&self, y: &[f64]) -> [f64; 6] {
+            self.0.from_public(y)
+        }
+        fn to_public(&self, s: &[f64; 6], y: &mut [f64]) {
+            self.0.to_public(s, y)
+        }
+        fn kick_rate<const L: usize>(&self, b: &mut Block<6, L>, rate: &mut [Lanes<L>; 6]) {
+            self.0.kick_rate(b, rate)
+        }
+        fn drift<U: Update, const L: usize>(&self, b: &mut Block<6, L>, h: f64) {
+            self.0.drift::<U, L>(b, h)
+        }
+        fn derivative<const L: usize>(&self, s: &[Lanes<L>; 6], ds: &mut [Lanes<L>; 6]) {
+            self.0.derivative(s, ds)
+        }
+        fn energy<const L: usize>(&self, s: &[Lanes<L>; 6]) -> Lanes<L> {
+            self.0.energy(s)
+        }
+        fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 6]) -> [Lanes<L>; 3] {
+            self.0.angular_momentum(s)
+        }
+        fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {
+            self.0.fault(s, closest)
+        }
+    }
+
+    fn run<S: SplitHamiltonian<6>, U: Update>(sys: &S, method: &str, steps: usize) -> Block<6, 4> {
+        let states: Vec<[f64; 6]> = (0..4)
+            .map(|i| {
+                [
+                    1.0 - 0.2 * i as f64,
+                    0.1,
+                    0.0,
+                    0.05,
+                    1.1 + 0.1 * i as f64,
+                    0.2,
+                ]
+            })
+            .collect();
+        let mut b = Block::<6, 4>::from_states(&states);
+        let splitting = splittings().into_iter().find(|s| s.name == method).unwrap();
+        let c = ScaledSplitting::new(&splitting, 0.003);
+        let mut rate = [[0.0; 4]; 6];
+        sys.kick_rate(&mut b, &mut rate);
+        for _ in 0..steps {
+            splitting_step::<S, U, 6, 4>(sys, &c, &mut b, &mut rate);
+        }
+        b
+    }
+
+    #[test]
+    fn fused_stages_give_the_bits_of_the_sub_flows_in_turn() {
+        let k = Kepler::new(1.3);
+        for method in ["leapfrog", "yoshida4", "blanesmoan6", "kahanli8"] {
+            let (fused, plain) = (
+                run::<_, Compensated>(&k, method, 500),
+                run::<_, Compensated>(&Unfused(k), method, 500),
+            );
+            assert_eq!(
+                (fused.s, fused.comp, fused.closest),
+                (plain.s, plain.comp, plain.closest),
+                "{method}"
+            );
+            let (fused, plain) = (
+                run::<_, Plain>(&k, method, 500),
+                run::<_, Plain>(&Unfused(k), method, 500),
+            );
+            assert_eq!(fused.s, plain.s, "{method}");
+        }
+    }
 }

@@ -13,7 +13,7 @@ pub mod simple_pendulum;
 pub mod spherical_pendulum;
 pub mod two_body;
 
-use crate::lanes::{Block, Lanes, Update};
+use crate::lanes::{add_scaled, Block, Lanes, Update};
 
 pub use kepler::Kepler;
 pub use kepler_logh::KeplerLogH;
@@ -77,6 +77,38 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
     /// The full vector field ds/dt, for the non-symplectic baseline.
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; N], ds: &mut [Lanes<L>; N]);
 
+    /// kick(`h_kick`) at the cached `rate`, then drift(`h_drift`): the first stage of a
+    /// step. A system may fuse the two into one pass over the lanes; the arithmetic of
+    /// each lane must stay exactly that of the two sub-flows in turn.
+    #[inline(always)]
+    fn kick_drift<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<N, L>,
+        rate: &[Lanes<L>; N],
+        h_kick: f64,
+        h_drift: f64,
+    ) {
+        apply_kick::<Self, U, N, L>(b, rate, h_kick);
+        self.drift::<U, L>(b, h_drift);
+    }
+
+    /// The kick rate at the current coordinates (into `rate`), kick(`h_kick`), then
+    /// drift(`h_drift`) if given: every later stage of a step. Fusable as `kick_drift`.
+    #[inline(always)]
+    fn rate_kick_drift<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<N, L>,
+        rate: &mut [Lanes<L>; N],
+        h_kick: f64,
+        h_drift: Option<f64>,
+    ) {
+        self.kick_rate(b, rate);
+        apply_kick::<Self, U, N, L>(b, rate, h_kick);
+        if let Some(h) = h_drift {
+            self.drift::<U, L>(b, h);
+        }
+    }
+
     /// The conserved energy, per lane.
     fn energy<const L: usize>(&self, s: &[Lanes<L>; N]) -> Lanes<L>;
     /// The conserved angular momentum vector (zero where the system has none; a
@@ -105,7 +137,12 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
 /// `closest` the smallest the kicks met since the last check: a collision within
 /// `radius` first (at r = 0 the force is 0/0 and the state turns NaN too), else any
 /// non-finite value.
-pub fn separation_fault<const N: usize>(s: &[f64; N], r2: f64, closest: f64, radius: f64) -> Option<Fault> {
+pub fn separation_fault<const N: usize>(
+    s: &[f64; N],
+    r2: f64,
+    closest: f64,
+    radius: f64,
+) -> Option<Fault> {
     let rc2 = radius * radius;
     if r2 <= rc2 || closest <= rc2 {
         Some(Fault::Collision)
@@ -113,6 +150,18 @@ pub fn separation_fault<const N: usize>(s: &[f64; N], r2: f64, closest: f64, rad
         Some(Fault::NonFinite)
     } else {
         None
+    }
+}
+
+/// The exact kick: `s += h * rate` in the `KICKED` slots.
+#[inline(always)]
+pub fn apply_kick<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    b: &mut Block<N, L>,
+    rate: &[Lanes<L>; N],
+    h: f64,
+) {
+    for &k in S::KICKED {
+        add_scaled::<U, N, L>(b, k, h, &rate[k]);
     }
 }
 

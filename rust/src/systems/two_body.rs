@@ -109,7 +109,8 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     fn passed_through_singularity(&self, start: &[f64; 12], end: &[f64; 12]) -> bool {
-        self.on_collision_course(start) && super::kepler::reversed(&relative(start, 0), &relative(end, 0))
+        self.on_collision_course(start)
+            && super::kepler::reversed(&relative(start, 0), &relative(end, 0))
     }
 
     fn on_collision_course(&self, s: &[f64; 12]) -> bool {
@@ -118,13 +119,22 @@ impl SplitHamiltonian<12> for TwoBody {
 
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {
         let d = relative(s, 0);
-        separation_fault(s, d[0] * d[0] + d[1] * d[1] + d[2] * d[2], closest, self.collision_radius)
+        separation_fault(
+            s,
+            d[0] * d[0] + d[1] * d[1] + d[2] * d[2],
+            closest,
+            self.collision_radius,
+        )
     }
 }
 
 /// r1 − r2 (at = 0) or v1 − v2 (at = 6) of a two-body state.
 fn relative(s: &[f64; 12], at: usize) -> [f64; 3] {
-    [s[at] - s[at + 3], s[at + 1] - s[at + 4], s[at + 2] - s[at + 5]]
+    [
+        s[at] - s[at + 3],
+        s[at + 1] - s[at + 4],
+        s[at + 2] - s[at + 5],
+    ]
 }
 
 #[cfg(test)]
