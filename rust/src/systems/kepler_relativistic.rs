@@ -35,8 +35,7 @@ impl KeplerRelativistic {
     /// −GM (1 + 3h²/(c² r²)) / r³ for r², the factor of r in the acceleration.
     #[inline(always)]
     fn radial_factor(&self, r2: f64, h2: f64) -> f64 {
-        let inv_c2 = 1.0 / (self.c * self.c);
-        -self.gm / (r2 * r2.sqrt()) * (1.0 + 3.0 * h2 * inv_c2 / r2)
+        relativistic_radial_factor(self.gm, 1.0 / (self.c * self.c), r2, h2)
     }
 }
 
@@ -125,6 +124,12 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
         let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
         separation_fault(s, r2, closest, self.collision_radius)
     }
+}
+
+/// k of the acceleration a = k r, −GM/r³ (1 + 3h²/(c² r²)), from r², h² and 1/c².
+#[inline(always)]
+pub(crate) fn relativistic_radial_factor(gm: f64, inv_c2: f64, r2: f64, h2: f64) -> f64 {
+    -gm / (r2 * r2.sqrt()) * (1.0 + 3.0 * h2 * inv_c2 / r2)
 }
 
 /// The conserved energy ½v² − GM/r − GM h²/(c² r³) of one state, from r², v², h² and

@@ -28,7 +28,7 @@
 use std::f64::consts::TAU;
 
 use super::kepler::cross;
-use super::kepler_relativistic::relativistic_energy;
+use super::kepler_relativistic::{relativistic_energy, relativistic_radial_factor};
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::analytic::universal::{lagrange_coefficients, SolverError};
 use crate::lanes::{Block, Lanes, Update};
@@ -181,7 +181,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
         let inv_c2 = self.inv_c2();
         for l in 0..L {
             let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
-            let k = -self.gm / (r2 * r2.sqrt()) * (1.0 + 3.0 * s[H2][l] * inv_c2 / r2);
+            let k = relativistic_radial_factor(self.gm, inv_c2, r2, s[H2][l]);
             for i in 0..3 {
                 ds[i][l] = s[3 + i][l];
                 ds[3 + i][l] = k * s[i][l];
