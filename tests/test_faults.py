@@ -83,18 +83,19 @@ def _hostiles() -> list[Hostile]:
 
 HOSTILES = _hostiles()
 
-#: Methods whose `dt` is a step in a transformed time (API.md): their physical step
-#: shrinks near r = 0, so a plunge takes more of their steps, and their regularised
-#: flow stays finite where the force itself overflows.
-TIME_TRANSFORMED = frozenset(getattr(kf.simulation, "TIME_TRANSFORMED_METHODS", ()))
+def _time_transformed(h: Hostile, method: str) -> bool:
+    """Whether `dt` is a step in a transformed time: the physical step then shrinks near
+    r = 0, so a plunge takes more of its steps, and the regularised flow stays finite
+    where the force itself overflows."""
+    return method in h.system.time_transformed_methods
 
 
 def _steps(h: Hostile, method: str) -> int:
-    return h.steps * (10 if method in TIME_TRANSFORMED else 1)
+    return h.steps * (10 if _time_transformed(h, method) else 1)
 
 
 def _expected(h: Hostile, method: str) -> set[str]:
-    if method in TIME_TRANSFORMED and h.label == "force-overflow":
+    if _time_transformed(h, method) and h.label == "force-overflow":
         # ∇U/U = -r/r² is finite where GM r/r³ overflows; the fall from rest then
         # reaches r = 0 itself, a collision.
         return {h.status, "ok", "collision"}
@@ -104,7 +105,7 @@ def _expected(h: Hostile, method: str) -> set[str]:
 def _refused(h: Hostile, method: str) -> bool:
     """A time-transformed method carries the orbit's energy along; where that overflows
     (|v| ~ 1e306) it refuses the state at once, before any work: also correct."""
-    if method not in TIME_TRANSFORMED:
+    if not _time_transformed(h, method):
         return False
     try:
         kf.Simulation(h.system, np.array(h.state), h.dt, method=method)

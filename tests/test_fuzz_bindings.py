@@ -92,7 +92,10 @@ def relayout(draw, base: np.ndarray):
     if kind in ("int64", "int8", "uint16"):
         info = np.iinfo(kind)
         clean = np.nan_to_num(b, nan=0.0, posinf=info.max, neginf=info.min)
-        c = np.clip(np.round(clean), info.min, info.max).astype(kind)
+        # The largest float below info.max + 1, so that the cast never overflows (for
+        # int64, float(info.max) itself is 2**63, one past the range).
+        top = np.nextafter(np.float64(info.max) + 1.0, 0.0)
+        c = np.clip(np.round(clean), info.min, top).astype(kind)
         return c, c.astype(np.float64)
     if kind == "bigendian":
         return b.astype(">f8"), b

@@ -14,7 +14,6 @@ import keplerfast as kf
 from conftest import kepler_state, period
 
 LANES = kf._core.LANES
-TIME_TRANSFORMED = kf.simulation.TIME_TRANSFORMED_METHODS
 WH_FAMILY = ("wh", "wh4", "wh6")
 LOGH_FAMILY = ("logh", "logh4")
 NEW_METHODS = ("kepler",) + WH_FAMILY + LOGH_FAMILY
@@ -290,7 +289,7 @@ def test_compensated_summation_changes_a_result_by_round_off_only(method: str) -
     assert abs(energies[0] / energies[1] - 1.0) < 1e-12
     assert np.linalg.norm(momenta[0] - momenta[1]) < 1e-12 * np.linalg.norm(momenta[1])
     assert np.linalg.norm(compensated[:3] - plain[:3]) < 1e-11 * np.linalg.norm(plain[:3])
-    if method in TIME_TRANSFORMED:
+    if method in system.time_transformed_methods:
         assert runs[0].t[-1] == pytest.approx(runs[1].t[-1], rel=1e-12)
     if system.c is None:
         exact = kf.propagate_kepler(1.0, y0, runs[0].t[-1])
@@ -309,5 +308,5 @@ def test_batch_equals_solo_bit_for_bit(method: str) -> None:
     for i in (0, 1, LANES // 2, LANES - 1, LANES, LANES + 2):
         solo = kf.integrate(system, y0[i], dt, 300, method=method, save_every=37, monitor=True)
         assert np.array_equal(batch.y[i], solo.y), i
-        assert np.array_equal(batch.t[i] if method in TIME_TRANSFORMED else batch.t, solo.t), i
+        assert np.array_equal(batch.t[i] if method in system.time_transformed_methods else batch.t, solo.t), i
         assert batch.max_energy_error[i] == solo.max_energy_error, i

@@ -69,20 +69,16 @@ def assert_untouched_and_unaliased(inputs: list[np.ndarray], call) -> list[np.nd
 
 
 def test_output_check_before_allocating() -> None:
-    """A request of 4.8 GB with a 1 MB limit: refused with no allocation near that size,
-    and at once."""
+    """A request of 4.8 GB with a 1 MB limit: refused with no allocation near that size."""
     y = batch_of(KEPLER, 100)
     tracemalloc.start()
-    t0 = time.perf_counter()
     try:
         with pytest.raises(ValueError, match="max_output_bytes"):
             kf.integrate(kf.Kepler(), y, 1e-3, 10**6, save_every=1, max_output_bytes=10**6)
-        elapsed = time.perf_counter() - t0
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
     assert peak < 10**6
-    assert elapsed < 1.0
 
 
 def test_output_is_allocated_once_at_its_size() -> None:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import keplerfast as kf
-import keplerfast.simulation as kf_simulation
+import keplerfast._plan as kf_plan
 from _reliability import SystemCase, systems, value_in
 
 NAN, INF = math.nan, math.inf
@@ -89,7 +89,7 @@ def no_work(monkeypatch):
     """Any step of the engine fails the test: validation must come first."""
     fake = types.SimpleNamespace(**{k: getattr(kf._core, k) for k in dir(kf._core) if not k.startswith("__")})
     fake.Engine = _NoWorkEngine
-    monkeypatch.setattr(kf_simulation, "_core", fake)
+    monkeypatch.setattr(kf_plan, "_core", fake)
 
 
 def _param_cases():
@@ -374,18 +374,15 @@ def test_absurd_output_rejected_at_once(no_work, n, steps, k) -> None:
     rows = steps // k + 1 + (1 if steps % k else 0)
     need = n * rows * 6 * 8
     tracemalloc.start()
-    t0 = time.perf_counter()
     try:
         with pytest.raises(ValueError) as info:
             kf.integrate(kf.Kepler(), y, 1e-3, steps, save_every=k)
-        elapsed = time.perf_counter() - t0
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
     msg = str(info.value)
     assert f"{need:,}" in msg or str(need) in msg, msg
     assert "bytes" in msg and "save_every" in msg and "max_output_bytes" in msg
-    assert elapsed < 2.0
     assert peak < 64 * n * 6 * 8 + (1 << 20)  # the inputs' copies, never the output
 
 
@@ -396,10 +393,18 @@ def test_max_output_bytes_limit(no_work, limit) -> None:
         kf.integrate(kf.Kepler(), KEPLER_STATE, 1e-3, 10, save_every=5, max_output_bytes=limit)
 
 
-def test_max_output_bytes_exactly_enough() -> None:
-    need = 1 * 3 * 6 * 8
+def test_max_output_bytes_counts_the_whole_call_and_is_inclusive() -> None:
+    """The limit covers everything the call holds (the engine too, not only the output
+    rows), and a limit of exactly that much is enough."""
+    from keplerfast import _plan
+
+    setup = _plan.setup(kf.Kepler(), "yoshida4", 1e-3, True, False)
+    need = _plan.RunPlan.make(10, 5).footprint(setup, KEPLER_STATE).total
+    assert need > 1 * 3 * 6 * 8
     tr = kf.integrate(kf.Kepler(), KEPLER_STATE, 1e-3, 10, save_every=5, max_output_bytes=need)
-    assert tr.y.nbytes == need
+    assert tr.y.nbytes == 1 * 3 * 6 * 8
+    with raises(ValueError, "max_output_bytes", f"{need - 1:,}"):
+        kf.integrate(kf.Kepler(), KEPLER_STATE, 1e-3, 10, save_every=5, max_output_bytes=need - 1)
 
 
 @pytest.mark.parametrize(

@@ -55,8 +55,8 @@ def count(name: str, value: Any, minimum: int = 0, maximum: int = MAX_COUNT) -> 
     return v
 
 
-def float_array(name: str, value: Any) -> NDArray[np.float64]:
-    """A float64 array: real numeric input is converted (as numpy users expect);
+def real_array(name: str, value: Any) -> np.ndarray:
+    """`value` as an array of real numbers, not yet converted (an ndarray is not copied);
     complex, object, string and boolean arrays are refused."""
     try:
         arr = np.asarray(value)
@@ -64,24 +64,43 @@ def float_array(name: str, value: Any) -> NDArray[np.float64]:
         raise TypeError(f"{name}: expected an array of real numbers ({exc})") from None
     if arr.dtype.kind not in "fiu":
         raise TypeError(f"{name}: expected an array of real numbers, got dtype {arr.dtype}")
-    return np.asarray(arr, dtype=np.float64)
+    return arr
 
 
-def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
-    """A finite state array `(..., dim)`, as a fresh C-contiguous float64 array."""
-    arr = float_array(name, value)
+def float_array(name: str, value: Any) -> NDArray[np.float64]:
+    """A float64 array: real numeric input is converted (as numpy users expect)."""
+    return np.asarray(real_array(name, value), dtype=np.float64)
+
+
+def state_array(name: str, value: Any, dim: int) -> np.ndarray:
+    """A non-empty real array `(..., dim)`, not yet converted, so that the memory a call
+    will hold can be counted before any copy is made."""
+    arr = real_array(name, value)
     if arr.ndim == 0 or arr.shape[-1] != dim:
         raise ValueError(
             f"{name}: expected shape (..., {dim}) (the last axis holds the state), got {arr.shape}"
         )
     if arr.size == 0:
         raise ValueError(f"{name}: the batch is empty (shape {arr.shape})")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(f"{name}: every value must be finite; found {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
-    # No copy when the input already is aligned C-contiguous float64: nothing here
-    # writes to it (an unaligned buffer, e.g. from np.frombuffer, is copied).
-    return np.require(arr, np.float64, ["C_CONTIGUOUS", "ALIGNED"])
+    return arr
+
+
+def finite_states(name: str, arr: np.ndarray) -> NDArray[np.float64]:
+    """`state_array`'s result, finite, as a C-contiguous float64 array. No copy when the
+    input already is aligned C-contiguous float64: nothing here writes to it (an unaligned
+    buffer, e.g. from np.frombuffer, is copied)."""
+    converted = np.require(arr, np.float64, ["C_CONTIGUOUS", "ALIGNED"])
+    if not np.all(np.isfinite(converted)):
+        bad = np.argwhere(~np.isfinite(converted))[0]
+        raise ValueError(
+            f"{name}: every value must be finite; found {converted[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
+        )
+    return converted
+
+
+def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
+    """A finite state array `(..., dim)`, as a C-contiguous float64 array."""
+    return finite_states(name, state_array(name, value, dim))
 
 
 def physical_memory_bytes() -> int:

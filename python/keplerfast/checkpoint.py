@@ -13,14 +13,23 @@ The file is self-describing and holds no pickled code. All numbers little-endian
 
 Writes are atomic: a temporary file in the same directory, fsync, `os.replace`, fsync
 of the directory, so a crash at any moment leaves the old checkpoint or the new one.
+
+Writers own what they write. A temporary file is named `.{name}.{pid}-{token}.tmp` (the
+writer's process id and a random token), so it belongs to one path and one writer. A
+writer holds the lock `.{name}.lock` (an `flock`, released by the system when the process
+dies) while it writes: `integrate` and `resume` for the whole run, `Simulation.save` for
+one write. A second writer on the same path fails at once with `CheckpointBusyError`,
+before any work, so neither run is lost. Whoever takes the lock removes the temporary
+files its path's dead writers left behind (a crash mid-write), and only those: another
+path's files, and files of a live process, are never touched.
 """
 
 from __future__ import annotations
 
-import glob
 import hashlib
 import json
 import os
+import re
 import secrets
 import struct
 import warnings
@@ -34,6 +43,7 @@ from . import _catalog
 from . import _validation as check
 
 if TYPE_CHECKING:
+    from ._plan import RunPlan, Setup
     from .simulation import Simulation, Trajectory
 
 FORMAT_VERSION = 1
@@ -46,6 +56,11 @@ _DTYPES = {"<f8": np.dtype("<f8"), "<i8": np.dtype("<i8")}
 class CheckpointError(ValueError):
     """A checkpoint file that cannot be resumed: truncated, corrupted, of another
     format version, or not a keplerfast checkpoint at all."""
+
+
+class CheckpointBusyError(RuntimeError):
+    """Another writer (a run, a resume or a save, in this process or another) holds the
+    checkpoint path: two writers on one path would overwrite each other's checkpoints."""
 
 
 class CheckpointWarning(UserWarning):
@@ -68,8 +83,24 @@ def _version() -> str:
 # --- the container -------------------------------------------------------------------
 
 
-def write_file(path: str | os.PathLike[str], meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-    """Writes `meta` (JSON-able) and `arrays` atomically to `path`."""
+def _pieces(a: np.ndarray) -> Iterator[memoryview]:
+    """The bytes of `a` in C order as views of its own memory where it has contiguous
+    pieces (e.g. the filled rows of each orbit of a run's output), so that writing a large
+    array never copies it."""
+    if a.flags.c_contiguous:
+        yield a.reshape(-1).data.cast("B")
+    elif a.ndim > 1:
+        for sub in a:
+            yield from _pieces(sub)
+    else:
+        yield np.ascontiguousarray(a).data.cast("B")
+
+
+def write_file(
+    path: str | os.PathLike[str], meta: dict[str, Any], arrays: dict[str, np.ndarray], *, lock: "PathLock | None" = None
+) -> None:
+    """Writes `meta` (JSON-able) and `arrays` atomically to `path`, holding the path's
+    lock for the write (or under `lock`, which the caller holds for the path)."""
     target = _path("path", path)
     layout = {}
     blobs: list[bytes | memoryview] = []
@@ -78,10 +109,9 @@ def write_file(path: str | os.PathLike[str], meta: dict[str, Any], arrays: dict[
         dtype = np.asarray(arr).dtype.newbyteorder("<").str
         if dtype not in _DTYPES:
             raise TypeError(f"checkpoint array {name}: unsupported dtype {np.asarray(arr).dtype}")
-        a = np.ascontiguousarray(arr, dtype=dtype)
+        a = np.asarray(arr, dtype=dtype)
         layout[name] = {"dtype": dtype, "shape": list(a.shape), "offset": offset}
-        # The array's own bytes, not a copy: a run's saved states can be large.
-        blobs.append(a.reshape(-1).data.cast("B"))
+        blobs.extend(_pieces(a))
         offset += a.nbytes
     text = json.dumps({**meta, "arrays": layout}, allow_nan=True).encode()
     parts: list[bytes | memoryview] = [_LENGTH.pack(len(text)), text, *blobs]
@@ -90,6 +120,14 @@ def write_file(path: str | os.PathLike[str], meta: dict[str, Any], arrays: dict[
         digest.update(part)
     header = _MAGIC + _HEADER.pack(FORMAT_VERSION, sum(len(p) for p in parts), digest.digest())
 
+    if lock is None:
+        with PathLock(target):
+            _write_atomically(target, header, parts)
+    else:
+        _write_atomically(target, header, parts)
+
+
+def _write_atomically(target: Path, header: bytes, parts: list[bytes | memoryview]) -> None:
     with atomic_file(target) as f:
         f.write(header)
         for part in parts:
@@ -101,7 +139,7 @@ def atomic_file(path: Path) -> Iterator[BinaryIO]:
     """A file to write `path` through: a temporary file in the same directory that
     replaces `path` only once complete and on disk (then the directory entry is synced
     too), so a crash at any moment leaves the old file or the new one."""
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(8)}.tmp"
+    tmp = path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(8)}.tmp"
     # os.open with 0o666 honours the umask, as a plain open() would.
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
@@ -119,6 +157,89 @@ def atomic_file(path: Path) -> Iterator[BinaryIO]:
         os.fsync(dir_fd)
     finally:
         os.close(dir_fd)
+
+
+#: The rest of a temporary file's name after `.{name}.`: the writer's pid and token.
+_TEMP_OWNER = re.compile(r"(?P<pid>[0-9]+)-[0-9a-f]{16}\.tmp")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+class PathLock:
+    """The exclusive right to write one checkpoint path, held through `.{name}.lock`.
+
+    Taking it fails at once with CheckpointBusyError when another writer holds it. Once
+    held, temporary files of this path left by writers that died are removed: no live
+    writer of the path can be writing them (a live one would hold this lock), and a pid
+    that is still alive (a reused pid, a process on another machine sharing the
+    directory) keeps its file, at the cost of a stray file, never of a run."""
+
+    def __init__(self, path: Path) -> None:
+        import fcntl
+
+        self.path = path
+        self._lock_path = path.parent / f".{path.name}.lock"
+        while True:
+            fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise CheckpointBusyError(
+                    f"checkpoint: {path} is being written by another run, resume or save (it holds "
+                    f"{self._lock_path.name}); give each run its own checkpoint path"
+                ) from None
+            except BaseException:
+                os.close(fd)
+                raise
+            # The holder before us removes the lock file as it lets go: if it did so after
+            # we opened it, our lock is on a file nobody else will see; take a fresh one.
+            try:
+                same = os.stat(self._lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        self._fd: int | None = fd
+        self._remove_dead_writers_files()
+
+    def _remove_dead_writers_files(self) -> None:
+        prefix = f".{self.path.name}."
+        with os.scandir(self.path.parent) as entries:
+            for entry in entries:
+                if not entry.name.startswith(prefix):
+                    continue
+                owner = _TEMP_OWNER.fullmatch(entry.name[len(prefix) :])
+                if owner is None:
+                    continue
+                pid = int(owner["pid"])
+                # Our own pid: a file of an earlier process that had it (we hold the lock
+                # and are not writing), e.g. a restarted container.
+                if pid == os.getpid() or not _alive(pid):
+                    Path(entry.path).unlink(missing_ok=True)
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        # Unlinked while still held, so the next writer never locks a file about to vanish.
+        self._lock_path.unlink(missing_ok=True)
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> "PathLock":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
 
 
 def read_file(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -182,12 +303,29 @@ def _describe(sim: "Simulation") -> tuple[dict[str, Any], dict[str, np.ndarray]]
     return meta, {"states": sim.state.reshape(-1, sim.system.dim), "snapshot": sim._engine.snapshot()}
 
 
-def _rebuild(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> "Simulation":
-    from .simulation import Simulation
+def _setup_of(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple["Setup", np.ndarray]:
+    """The engine settings and the states `(batch..., dim)` a checkpoint rebuilds from."""
+    from . import _plan
 
     sim_meta = meta.get("simulation")
     if not isinstance(sim_meta, dict) or "states" not in arrays or "snapshot" not in arrays:
         raise CheckpointError(f"{source}: the checkpoint holds no simulation")
+    try:
+        system = _catalog.from_record(sim_meta["system"])
+        setup = _plan.setup(system, sim_meta["method"], sim_meta["dt"], sim_meta["compensated"], sim_meta["monitor"])
+        batch = tuple(int(s) for s in sim_meta["batch_shape"])
+        states = check.state_array("states", arrays["states"].reshape(batch + (system.dim,)), system.dim)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{source}: the checkpoint does not rebuild a simulation ({exc})") from None
+    return setup, states
+
+
+def _rebuild(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> "Simulation":
+    """The Simulation of a checkpoint whose memory the caller has counted."""
+    from .simulation import Simulation
+
+    setup, states = _setup_of(source, meta, arrays)
+    sim_meta = meta["simulation"]
     if sim_meta.get("keplerfast") != _version():
         warnings.warn(
             f"{source}: written by keplerfast {sim_meta.get('keplerfast')}, read by {_version()}; "
@@ -196,16 +334,8 @@ def _rebuild(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) 
             stacklevel=3,
         )
     try:
-        system = _catalog.from_record(sim_meta["system"])
-        batch = tuple(int(s) for s in sim_meta["batch_shape"])
-        sim = Simulation(
-            system,
-            arrays["states"].reshape(batch + (system.dim,)),
-            sim_meta["dt"],
-            sim_meta["method"],
-            compensated=sim_meta["compensated"],
-            monitor=sim_meta["monitor"],
-        )
+        sim = Simulation.__new__(Simulation)
+        sim._start(setup, states)
         sim._engine.restore(arrays["snapshot"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{source}: the checkpoint does not rebuild a simulation ({exc})") from None
@@ -224,66 +354,80 @@ def save_simulation(sim: "Simulation", path: str | os.PathLike[str]) -> None:
 def load_simulation(path: str | os.PathLike[str]) -> "Simulation":
     """The Simulation of a checkpoint (of `Simulation.save`, or of an `integrate` run,
     at the step it was written)."""
-    meta, arrays = read_file(path)
-    return _rebuild(Path(path), meta, arrays)
+    from . import _plan
+
+    source = _path("path", path)
+    meta, arrays = read_file(source)
+    setup, states = _setup_of(source, meta, arrays)
+    _plan.Footprint(_plan.engine_footprint(setup, states)).check(
+        _plan.default_memory_limit(), "half the physical memory", "this machine cannot hold the simulation"
+    )
+    return _rebuild(source, meta, arrays)
 
 
 # --- integrate runs ------------------------------------------------------------------
 
 
-def _saved_rows(steps_done: int, save_every: int | None) -> int:
-    """Rows of `integrate`'s output filled once `steps_done` steps have run: the
-    initial state and one per multiple of `save_every` reached."""
-    return 1 if save_every is None else 1 + steps_done // save_every
-
-
 class RunCheckpoint:
-    """Writes an `integrate` run's checkpoints: the simulation, the states saved so
-    far and the run's arguments, every `every` steps (and when Ctrl-C stops it)."""
+    """Writes an `integrate` run's checkpoints: the simulation, the states saved so far
+    and the run's plan, every `plan.checkpoint_every` steps (and when Ctrl-C stops it).
+    Holds the path's lock from its creation to `close()`."""
 
-    def __init__(self, path: Any, every: Any, run: dict[str, Any]) -> None:
-        self.path = _path("checkpoint", path)
-        self.every = check.count("checkpoint_every", every, minimum=1)
-        self.run = {**run, "checkpoint_every": self.every}
+    def __init__(self, plan: "RunPlan", lock: PathLock | None = None) -> None:
+        assert plan.checkpoint is not None and plan.checkpoint_every is not None
+        self.plan = plan
+        self.path = plan.checkpoint
+        self._lock = PathLock(self.path) if lock is None else lock
+        self.every: int = plan.checkpoint_every
+
+    def next_step(self, done: int) -> int:
+        """The step of the next checkpoint after step `done`."""
+        return done - done % self.every + self.every
 
     def write(self, sim: "Simulation", out: np.ndarray) -> None:
         meta, arrays = _describe(sim)
-        rows = _saved_rows(sim.steps_done, self.run["save_every"])
-        arrays["saved"] = out[:, :rows]
-        write_file(self.path, {"kind": "run", "simulation": meta, "run": self.run}, arrays)
+        arrays["saved"] = out[:, : self.plan.schedule.rows_filled(sim.steps_done)]
+        write_file(self.path, {"kind": "run", "simulation": meta, "run": self.plan.record()}, arrays, lock=self._lock)
+
+    def close(self) -> None:
+        self._lock.release()
 
 
 def resume(path: str | os.PathLike[str], *, progress: bool = False, threads: int | None = None) -> "Trajectory":
     """Finishes the `integrate(..., checkpoint=path)` run whose checkpoint is at `path`
     and returns the whole Trajectory, bit for bit that of an uninterrupted run. It keeps
-    checkpointing to `path`. `threads` defaults to the run's own setting."""
-    from .simulation import _run, _threads, n_saved
+    checkpointing to `path` (and raises CheckpointBusyError, before any work, while
+    another run, resume or save writes it). `threads` defaults to the run's own setting."""
+    from ._plan import RunPlan
+    from .simulation import _run
 
     source = _path("path", path)
-    meta, arrays = read_file(source)
-    if meta.get("kind") != "run":
-        raise CheckpointError(
-            f"{source}: holds a {meta.get('kind', 'unknown')} checkpoint, not an integrate run "
-            "(use kf.Simulation.load for a Simulation.save file)"
-        )
-    sim = _rebuild(source, meta, arrays)
+    RunPlan.make(0, threads=threads, progress=progress)  # bad options change nothing on disk
+    lock = PathLock(source)
     try:
-        run = meta["run"]
-        steps = int(run["steps"])
-        save_every = None if run["save_every"] is None else int(run["save_every"])
-        writer = RunCheckpoint(source, run["checkpoint_every"], run)
-        saved = arrays["saved"]
-        run_threads = run["threads"] if threads is None else threads
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"{source}: the checkpoint does not describe a run ({exc})") from None
-    rows = _saved_rows(sim.steps_done, save_every)
-    if sim.steps_done > steps or saved.shape != (sim.n, rows, sim._engine_dim):
-        raise CheckpointError(
-            f"{source}: the saved states {saved.shape} do not match a run at step {sim.steps_done} of {steps}"
-        )
-    out = np.empty((sim.n, n_saved(steps, save_every), sim._engine_dim))
-    out[:, :rows] = saved
-    # A crash while writing a checkpoint leaves its temporary file behind.
-    for stale in source.parent.glob(f".{glob.escape(source.name)}.*.tmp"):
-        stale.unlink(missing_ok=True)
-    return _run(sim, steps, save_every, out, _threads(run_threads), progress, writer)
+        meta, arrays = read_file(source)
+        if meta.get("kind") != "run":
+            raise CheckpointError(
+                f"{source}: holds a {meta.get('kind', 'unknown')} checkpoint, not an integrate run "
+                "(use kf.Simulation.load for a Simulation.save file)"
+            )
+        try:
+            plan = RunPlan.from_record(meta["run"], source, threads=threads, progress=progress)
+            saved = arrays.pop("saved")
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"{source}: the checkpoint does not describe a run ({exc})") from None
+        setup, states = _setup_of(source, meta, arrays)
+        plan.check_memory(setup, states)
+        sim = _rebuild(source, meta, arrays)
+        del states, arrays
+        rows = plan.schedule.rows_filled(sim.steps_done)
+        if sim.steps_done > plan.steps or saved.shape != (sim.n, rows, sim._engine_dim):
+            raise CheckpointError(
+                f"{source}: the saved states {saved.shape} do not match a run at step {sim.steps_done} of {plan.steps}"
+            )
+        out = np.empty((sim.n, plan.schedule.rows, sim._engine_dim))
+        out[:, :rows] = saved
+        del saved
+        return _run(sim, plan, out, RunCheckpoint(plan, lock))
+    finally:
+        lock.release()

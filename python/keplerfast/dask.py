@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from . import _core
-from . import _validation as check
-from .simulation import TIME_TRANSFORMED_METHODS, Trajectory, _method, _system, _threads, n_saved, saved_steps
+from . import _core, _plan
+from ._plan import RunPlan
+from .simulation import Trajectory
 from .simulation import integrate as _local_integrate
 from .systems import System
 
@@ -107,50 +107,45 @@ def integrate(
 ) -> DaskTrajectory:
     """`keplerfast.integrate` over a Dask array `y0` `(n, dim)` chunked along the
     orbits (the state axis is rechunked to one chunk). Nothing runs until the result's
-    arrays are computed; `threads` and `max_output_bytes` apply to each chunk. States
-    are checked for finiteness by the chunk that holds them, when it runs."""
-    system = _system(system)
-    method = _method(system, method)
-    dt = check.finite("dt", dt)
-    if dt == 0.0:
-        raise ValueError("dt: must be non-zero (negative integrates backwards), got 0.0")
-    steps = check.count("steps", steps)
-    k = None if save_every is None else check.count("save_every", save_every, minimum=1)
-    if progress:
-        raise ValueError("progress: a progress bar is local; watch a distributed run on the Dask dashboard")
-    threads = _threads(threads)
-    if max_output_bytes is not None:
-        check.count("max_output_bytes", max_output_bytes)
+    arrays are computed; `threads` and `max_output_bytes` apply to each chunk. Every
+    option, and the memory the largest chunk will hold, is checked here, before the graph
+    is built (and again by each chunk's `integrate`, on its worker); states are checked
+    for finiteness by the chunk that holds them, when it runs."""
+    s = _plan.setup(system, method, dt, compensated, monitor)
+    plan = RunPlan.make(steps, save_every, threads=threads, progress=progress, max_output_bytes=max_output_bytes, local=False)
+    system, method, dt, dim = s.system, s.method, s.dt, s.system.dim
 
     states = y0 if isinstance(y0, da.Array) else da.asarray(y0)
-    if states.ndim != 2 or states.shape[1] != system.dim:
-        raise ValueError(f"y0: expected a Dask array of shape (n, {system.dim}), got shape {states.shape}")
+    if states.ndim != 2 or states.shape[1] != dim:
+        raise ValueError(f"y0: expected a Dask array of shape (n, {dim}), got shape {states.shape}")
     if states.dtype.kind not in "fiu":
         raise TypeError(f"y0: expected an array of real numbers, got dtype {states.dtype}")
     if any(np.isnan(c) for c in states.chunks[0]):
         raise ValueError("y0: the chunk sizes along the orbits are unknown; call y0.compute_chunk_sizes() first")
     if states.shape[0] == 0:
         raise ValueError(f"y0: the batch is empty (shape {states.shape})")
+    # The largest chunk as its worker receives it: shape and dtype, no values (no memory).
+    largest = np.lib.stride_tricks.as_strided(np.zeros(1, states.dtype), (max(states.chunks[0]), dim), (0, 0))
+    plan.check_memory(s, largest)
     states = states.astype(np.float64).rechunk({1: -1})
 
     options = {
         "method": method,
-        "save_every": k,
-        "monitor": bool(monitor),
-        "threads": threads,
-        "compensated": bool(compensated),
-        "max_output_bytes": max_output_bytes,
+        "save_every": plan.schedule.every,
+        "monitor": s.monitor,
+        "threads": plan.threads,
+        "compensated": s.compensated,
+        "max_output_bytes": plan.max_output_bytes,
     }
-    rows = n_saved(steps, k)
-    dim = system.dim
-    time_transformed = method in TIME_TRANSFORMED_METHODS
+    rows = plan.schedule.rows
+    time_transformed = s.time_transformed
     columns: dict[str, list[Any]] = {"y": [], "final": [], "status": [], "stop_step": []}
     if time_transformed:
         columns["t"] = []
     if monitor:
         columns.update(max_energy_error=[], max_angular_momentum_error=[])
     for block, b in zip(states.to_delayed().ravel(), states.chunks[0]):
-        part = dask.delayed(_integrate_chunk, pure=True)(block, system, dt, steps, options)
+        part = dask.delayed(_integrate_chunk, pure=True)(block, system, dt, plan.steps, options)
         columns["y"].append(da.from_delayed(part["y"], shape=(b, rows, dim), dtype=np.float64))
         columns["final"].append(da.from_delayed(part["final"], shape=(b, dim), dtype=np.float64))
         columns["status"].append(da.from_delayed(part["status"], shape=(b,), dtype=_STATUS_DTYPE))
@@ -165,11 +160,11 @@ def integrate(
         system=system,
         method=method,
         dt=dt,
-        t=joined["t"] if time_transformed else saved_steps(steps, k) * dt,
+        t=joined["t"] if time_transformed else plan.schedule.step_numbers() * dt,
         y=joined["y"],
         final=joined["final"],
         status=joined["status"],
-        steps=steps,
+        steps=plan.steps,
         stop_step=joined["stop_step"],
         max_energy_error=joined.get("max_energy_error"),
         max_angular_momentum_error=joined.get("max_angular_momentum_error"),

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _validation as check
 from .analytic import kepler_period, propagate_kepler, state_from_elements
-from .simulation import TIME_TRANSFORMED_METHODS, integrate
+from .simulation import integrate
 from .systems import Kepler
 
 METHODS = ("leapfrog", "yoshida4", "yoshida6", "yoshida8", "rk4")
@@ -72,7 +72,7 @@ def run(
         traj = integrate(system, y0, dt, steps, method, monitor=True)
         # A time-transformed method's dt is a step in its own time: compare at the
         # physical time it reached.
-        reference = propagate_kepler(system.gm, y0, traj.t[-1]) if method in TIME_TRANSFORMED_METHODS else exact
+        reference = propagate_kepler(system.gm, y0, traj.t[-1]) if method in system.time_transformed_methods else exact
         rows.append(
             DemoRow(
                 method=method,

@@ -4,6 +4,7 @@ saving as it goes). Both run the Rust engine; nothing here loops over orbits or 
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -11,50 +12,20 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
+from . import _core, _plan
 from . import _validation as check
+from ._plan import RunPlan, SaveSchedule, Setup
 from .checkpoint import RunCheckpoint, load_simulation, save_simulation
 from .systems import System
 
 FloatArray = NDArray[np.float64]
 
-#: `integrate` runs the engine in calls of about _CALL_SECONDS each (and at least
-#: _MIN_CHUNK_WORK orbit-steps), so that a progress bar and Ctrl-C get a look-in while
-#: the per-call overhead stays far under 1%. Where the calls fall never changes a result.
+#: `integrate` and `Simulation.step` run the engine in calls of about _CALL_SECONDS each
+#: (and at least _MIN_CHUNK_WORK orbit-steps), so that a progress bar and Ctrl-C get a
+#: look-in while the per-call overhead stays far under 1%. Where the calls fall never
+#: changes a result.
 _MIN_CHUNK_WORK = 1 << 22
 _CALL_SECONDS = 0.25
-
-#: Time-transformed methods: `dt` is a step in a fictitious time, and the physical time
-#: t is one more coordinate of the engine's state, after the system's own. `Simulation`
-#: appends t = 0 to every initial state and splits t off again, so `Simulation.t` and
-#: `Trajectory.t` have the batch shape (one time per orbit) for these methods.
-TIME_TRANSFORMED_METHODS = frozenset({"logh", "logh4"})
-
-
-def _method(system: System, method: Any) -> str:
-    if not isinstance(method, str):
-        raise TypeError(f"method: expected a method name (str), got {method!r}")
-    valid = system.methods
-    if method not in valid:
-        raise ValueError(f"method: unknown method {method!r}; valid methods are {', '.join(valid)}")
-    return method
-
-
-def _system(system: Any) -> System:
-    if not isinstance(system, System):
-        raise TypeError(f"system: expected a keplerfast system (e.g. kf.Kepler()), got {system!r}")
-    return system
-
-
-def _threads(threads: Any) -> int | None:
-    if threads is None:
-        return None
-    # Results never depend on the thread count, so an absurd one is capped (the core
-    # caps it further), never an overflow or a million threads.
-    return min(check.count("threads", threads, minimum=1), _MAX_THREADS)
-
-
-_MAX_THREADS = 1 << 16
 
 
 class Simulation:
@@ -75,28 +46,32 @@ class Simulation:
         compensated: bool = True,
         monitor: bool = False,
     ) -> None:
-        self.system = _system(system)
-        self.method = _method(self.system, method)
-        self.dt = check.finite("dt", dt)
-        if self.dt == 0.0:
-            raise ValueError("dt: must be non-zero (negative integrates backwards), got 0.0")
-        y = check.states("y0", y0, self.system.dim)
+        s = _plan.setup(system, method, dt, compensated, monitor)
+        raw = check.state_array("y0", y0, s.system.dim)
+        _plan.Footprint(_plan.engine_footprint(s, raw)).check(
+            _plan.default_memory_limit(), "half the physical memory", "step fewer orbits per Simulation"
+        )
+        self._start(s, raw)
+
+    def _start(self, s: Setup, raw: np.ndarray) -> None:
+        """Builds the engine for the states `raw` (`check.state_array`'s result, whose
+        memory the caller has counted)."""
+        y = check.finite_states("y0", raw)
+        self._setup = s
+        self.system = s.system
+        self.method = s.method
+        self.dt = s.dt
+        self.compensated = s.compensated
+        self.monitor = s.monitor
+        self.time_transformed = s.time_transformed
         self.batch_shape: tuple[int, ...] = y.shape[:-1]
-        self.compensated = bool(compensated)
-        self.monitor = bool(monitor)
-        self.time_transformed = self.method in TIME_TRANSFORMED_METHODS
-        flat = y.reshape(-1, self.system.dim)
+        flat = y.reshape(-1, s.system.dim)
         if self.time_transformed:
             flat = np.concatenate([flat, np.zeros((flat.shape[0], 1))], axis=1)
-        self._engine = _core.Engine(
-            self.system._core_system,
-            self.system._params(),
-            flat,
-            self.dt,
-            self.method,
-            self.compensated,
-            self.monitor,
-        )
+        self._engine = s.build(flat)
+        # Held by `step` across its calls into the core, so that two threads cannot
+        # interleave one Simulation's chunks.
+        self._stepping = threading.Lock()
 
     @property
     def n(self) -> int:
@@ -157,21 +132,32 @@ class Simulation:
         return e.reshape(self.batch_shape), h.reshape(self.batch_shape)
 
     def step(self, n: int = 1, *, threads: int | None = None) -> "Simulation":
-        """Advance every state by n steps."""
+        """Advance every state by n steps, in calls into the core short enough that
+        Ctrl-C answers within a fraction of a second: KeyboardInterrupt then leaves the
+        Simulation at the end of its last call (`steps_done` says where), and stepping on
+        gives bit for bit what one uninterrupted call would have."""
         steps = check.count("n", n)
-        threads = _threads(threads)
+        threads = _plan.thread_count(threads)
+        # Taken before the engine is touched: reading it while another thread's call
+        # runs would fail with PyO3's bare borrow error.
+        if not self._stepping.acquire(blocking=False):
+            raise _busy()
         try:
-            empty = np.empty((self.n, 0, self._engine_dim))
-            self._engine.advance(steps, 0, empty, 0, threads)
-        except RuntimeError as exc:  # PyO3's "Already mutably borrowed"
-            raise RuntimeError(
-                "Simulation.step: this Simulation is being stepped or read by another thread; "
-                "step one Simulation from one thread at a time"
-            ) from exc
+            done = self.steps_done
+            if steps > check.MAX_COUNT - done:
+                raise ValueError(f"n: {done} steps done and {steps} more exceed the core's step counter ({check.MAX_COUNT})")
+            _drive(self, SaveSchedule(done + steps, None), np.empty((self.n, 0, self._engine_dim)), threads)
+        finally:
+            self._stepping.release()
         return self
 
-    def _advance_saving(self, steps: int, save_every: int, out: FloatArray, row: int, threads: int | None) -> None:
-        self._engine.advance(steps, save_every, out, row, threads)
+    def _advance(self, call: _plan.EngineCall, out: FloatArray, threads: int | None) -> None:
+        try:
+            self._engine.advance(call.steps, call.save_every, out, call.row, threads)
+        except RuntimeError as exc:  # PyO3's "Already mutably borrowed"
+            if "borrow" not in str(exc):
+                raise
+            raise _busy() from exc
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Writes a checkpoint to `path` atomically (see `keplerfast.checkpoint`)."""
@@ -189,6 +175,13 @@ class Simulation:
             f"Simulation({self.system!r}, n={self.n}, dt={self.dt!r}, method={self.method!r}, "
             f"steps_done={self.steps_done})"
         )
+
+
+def _busy() -> RuntimeError:
+    return RuntimeError(
+        "Simulation.step: this Simulation is being stepped or read by another thread; "
+        "step one Simulation from one thread at a time"
+    )
 
 
 @dataclass(frozen=True)
@@ -228,21 +221,6 @@ class Trajectory:
         return np.linalg.norm(h - h0, axis=-1) / np.where(n0 == 0.0, 1.0, n0)
 
 
-def n_saved(steps: int, save_every: int | None) -> int:
-    """How many states `integrate` keeps."""
-    if save_every is None:
-        return 2
-    return steps // save_every + 1 + (1 if steps % save_every else 0)
-
-
-def saved_steps(steps: int, save_every: int | None) -> np.ndarray:
-    """The step numbers of the states `integrate` keeps (t = these × dt)."""
-    if save_every is None:
-        return np.array([0, steps])
-    index = np.arange(steps // save_every + 1) * save_every
-    return index if steps % save_every == 0 else np.append(index, steps)
-
-
 def integrate(
     system: System,
     y0: ArrayLike,
@@ -259,71 +237,72 @@ def integrate(
     checkpoint: str | os.PathLike[str] | None = None,
     checkpoint_every: int | None = None,
 ) -> Trajectory:
-    """Integrate `y0` `(dim,)` or `(..., dim)` for `steps` steps of `dt` (see API.md).
+    """Integrate `y0` `(dim,)` or `(..., dim)` for `steps` steps of `dt`.
 
     Keeps the states after steps 0, k, 2k, … and the final one for `save_every=k`; the
     initial and final states for None. A batch runs in parallel with the GIL released.
+
+    `max_output_bytes` limits the memory the call holds, all of it counted before any
+    work: the input's converted copy, the engine's state, the saved states and the
+    working copies (default: half the physical memory).
 
     `checkpoint=path, checkpoint_every=k` writes a checkpoint (see `keplerfast.checkpoint`)
     at the start, every k steps and on Ctrl-C; `kf.resume(path)` finishes the run after a
     crash. Each checkpoint holds the states saved so far.
     """
-    sim = Simulation(system, y0, dt, method, compensated=compensated, monitor=monitor)
-    steps = check.count("steps", steps)
-    k = None if save_every is None else check.count("save_every", save_every, minimum=1)
-    threads = _threads(threads)
-    rows = n_saved(steps, k)
-    dim = sim._engine_dim
-    need = sim.n * rows * dim * 8
-    limit = check.physical_memory_bytes() // 2 if max_output_bytes is None else check.count("max_output_bytes", max_output_bytes)
-    if need > limit:
-        raise ValueError(
-            f"the requested output needs {need:,} bytes ({sim.n} states x {rows} saved x {dim} values) "
-            f"but the limit is {limit:,} bytes (max_output_bytes); save fewer states with a larger "
-            f"save_every (or None), or integrate fewer orbits per call"
-        )
-    writer = _checkpoint_writer(checkpoint, checkpoint_every, steps, k, threads)
-    out = np.empty((sim.n, rows, dim))
-    out[:, 0] = sim._engine.states()
-    if writer is not None:
-        # At once, so a bad path fails before any work and an early crash is resumable.
-        writer.write(sim, out)
-    return _run(sim, steps, k, out, threads, progress, writer)
+    s = _plan.setup(system, method, dt, compensated, monitor)
+    plan = RunPlan.make(
+        steps,
+        save_every,
+        threads=threads,
+        progress=progress,
+        max_output_bytes=max_output_bytes,
+        checkpoint=checkpoint,
+        checkpoint_every=checkpoint_every,
+    )
+    raw = check.state_array("y0", y0, s.system.dim)
+    plan.check_memory(s, raw)
+    sim = Simulation.__new__(Simulation)
+    sim._start(s, raw)
+    del raw
+    writer = None if plan.checkpoint is None else RunCheckpoint(plan)
+    try:
+        out = np.empty((sim.n, plan.schedule.rows, s.engine_dim))
+        out[:, 0] = sim._engine.states()
+        if writer is not None:
+            # At once, so a bad path fails before any work and an early crash is resumable.
+            writer.write(sim, out)
+        return _run(sim, plan, out, writer)
+    finally:
+        if writer is not None:
+            writer.close()
 
 
-def _checkpoint_writer(
-    checkpoint: Any, checkpoint_every: Any, steps: int, k: int | None, threads: int | None
-) -> RunCheckpoint | None:
-    if checkpoint is None:
-        if checkpoint_every is not None:
-            raise ValueError("checkpoint_every: given without checkpoint=path")
-        return None
-    if checkpoint_every is None:
-        raise ValueError("checkpoint_every: required with checkpoint=path (an integer >= 1)")
-    return RunCheckpoint(checkpoint, checkpoint_every, {"steps": steps, "save_every": k, "threads": threads})
-
-
-def _run(
-    sim: Simulation,
-    steps: int,
-    k: int | None,
-    out: FloatArray,
-    threads: int | None,
-    progress: bool,
-    checkpoint: RunCheckpoint | None = None,
-) -> Trajectory:
-    """Drives `sim` (fresh, or resumed from a checkpoint) to `steps`, filling `out`,
+def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpoint | None = None) -> Trajectory:
+    """Drives `sim` (fresh, or resumed from a checkpoint) to `plan.steps`, filling `out`,
     and returns the Trajectory."""
-    interrupted = _drive(sim, steps, k, out, threads, progress, checkpoint)
+    interrupted = False
+    bar = _progress_bar(plan.steps, sim.steps_done) if plan.progress else None
+    try:
+        _drive(sim, plan.schedule, out, plan.threads, bar, checkpoint)
+    except KeyboardInterrupt:
+        # The states saved so far are kept (and checkpointed when checkpointing).
+        if checkpoint is not None:
+            checkpoint.write(sim, out)
+        interrupted = True
+    finally:
+        if bar is not None:
+            bar(None)
     done = sim.steps_done
     dim = sim.system.dim
     current = sim._engine.states()
     final = current[:, :dim].reshape(sim.batch_shape + (dim,))
+    k = plan.schedule.every
     if k is None:
         out[:, 1] = current
     elif done % k:
         out[:, done // k + 1] = current
-    step_index = saved_steps(done, k)
+    step_index = plan.schedule.step_numbers(done)
     out = out[:, : len(step_index)]
     status, stop_step = sim._statuses()
     if done > 0:
@@ -335,7 +314,7 @@ def _run(
         system=sim.system,
         method=sim.method,
         dt=sim.dt,
-        t=rows[..., dim] if sim.time_transformed else step_index * sim.dt,
+        t=rows[..., dim] if sim.time_transformed else np.multiply(step_index, sim.dt, dtype=np.float64),
         y=rows[..., :dim],
         final=final if dim == current.shape[1] else np.ascontiguousarray(final),
         status=status,
@@ -349,61 +328,35 @@ def _run(
 
 def _drive(
     sim: Simulation,
-    steps: int,
-    k: int | None,
+    schedule: SaveSchedule,
     out: FloatArray,
     threads: int | None,
-    progress: bool,
+    bar: Callable[[int | None], None] | None = None,
     checkpoint: RunCheckpoint | None = None,
-) -> bool:
-    """Run the engine from its step count to `steps`, in chunks when a progress bar,
-    Ctrl-C or checkpoints need them; returns whether Ctrl-C cut the run short (the
-    states saved so far are kept, and checkpointed when checkpointing)."""
-    unit = 1 if k is None else k
+) -> None:
+    """Runs the engine from its step count to `schedule.steps`, saving into `out` as the
+    schedule says, in calls of about _CALL_SECONDS (so Ctrl-C and the bar answer promptly
+    however long the run), never below the work that keeps calls cheap, and ending at
+    each checkpoint. KeyboardInterrupt passes through between two calls."""
+    unit = schedule.every or 1
     least = max(unit, _MIN_CHUNK_WORK // sim.n + 1)
     chunk = least
-    bar = _progress_bar(steps, sim.steps_done) if progress else None
-    try:
-        while sim.steps_done < steps:
-            done = sim.steps_done
-            end = min(done + chunk, steps)
-            if checkpoint is not None:
-                end = min(end, done - done % checkpoint.every + checkpoint.every)
-            started = time.perf_counter()
-            _advance_to(sim, end, k, out, threads)
-            elapsed = time.perf_counter() - started
-            # Aim each call at _CALL_SECONDS, so Ctrl-C and the bar answer promptly
-            # however long the run; never below the work that keeps calls cheap.
-            if elapsed > 0:
-                chunk = int(min(max(least, (end - done) * _CALL_SECONDS / elapsed), 2 * chunk + least))
-                chunk = max(unit, chunk - chunk % unit)
-            if bar is not None:
-                bar(end - done)
-            if checkpoint is not None and end % checkpoint.every == 0:
-                checkpoint.write(sim, out)
-    except KeyboardInterrupt:
+    while sim.steps_done < schedule.steps:
+        done = sim.steps_done
+        end = min(done + chunk, schedule.steps)
         if checkpoint is not None:
-            checkpoint.write(sim, out)
-        return True
-    finally:
+            end = min(end, checkpoint.next_step(done))
+        started = time.perf_counter()
+        for call in schedule.calls(done, end):
+            sim._advance(call, out, threads)
+        elapsed = time.perf_counter() - started
+        if elapsed > 0:
+            chunk = int(min(max(least, (end - done) * _CALL_SECONDS / elapsed), 2 * chunk + least))
+            chunk = max(unit, chunk - chunk % unit)
         if bar is not None:
-            bar(None)
-    return False
-
-
-def _advance_to(sim: Simulation, end: int, k: int | None, out: FloatArray, threads: int | None) -> None:
-    """Advance to step `end`, saving the state after each multiple of k into row
-    step // k. The engine counts save_every from the start of each call, so a call
-    that starts between two saves (after a checkpoint or a resume) first runs alone
-    up to the next one."""
-    done = sim.steps_done
-    if k is not None and done % k:
-        head = min(k - done % k, end - done)
-        reaches_save = (done + head) % k == 0
-        sim._advance_saving(head, head if reaches_save else 0, out, (done + head) // k, threads)
-        done += head
-    if end > done:
-        sim._advance_saving(end - done, 0 if k is None else k, out, 0 if k is None else done // k + 1, threads)
+            bar(end - done)
+        if checkpoint is not None and end == checkpoint.next_step(done):
+            checkpoint.write(sim, out)
 
 
 def _progress_bar(total: int, initial: int = 0) -> Callable[[int | None], None]:

@@ -55,6 +55,12 @@ class System:
         """The integration methods this system supports."""
         return list(_core.methods(self._core_system, self._params()))
 
+    @property
+    def time_transformed_methods(self) -> frozenset[str]:
+        """The methods whose `dt` is a step in a transformed time: the physical time t is
+        then one more value of the engine's state, and `Trajectory.t` has the batch shape."""
+        return frozenset({"logh", "logh4"}) & set(self.methods)
+
 
 @dataclass(frozen=True)
 class Kepler(System):
