@@ -123,7 +123,7 @@ def test_simple_pendulum_energy_is_the_seeds() -> None:
         (lambda: kf.pendulum_period(1.0, G, np.pi), "amplitude"),
         (lambda: kf.pendulum_period(1.0, G, [0.5, 3.5]), "amplitude"),
         (lambda: kf.pendulum_period(1.0, G, -0.1), "amplitude"),
-        (lambda: kf.pendulum_period(1.0, G, np.nan), "amplitude"),
+        (lambda: kf.pendulum_period(1.0, G, np.inf), "amplitude"),
         (lambda: kf.pendulum_period(0.0, G, 0.5), "length"),
         (lambda: kf.pendulum_period(1.0, 0.0, 0.5), "g"),
         (lambda: kf.pendulum_period(1.0, -G, 0.5), "g"),

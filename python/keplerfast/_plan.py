@@ -203,8 +203,16 @@ class Footprint:
 
 
 def default_memory_limit() -> int:
-    """Half the machine's physical memory."""
-    return check.physical_memory_bytes() // 2
+    """The memory a call may hold unless told otherwise: half the machine's physical
+    memory, and no more than an address-space limit (`ulimit -v`) or the container's
+    memory limit leaves."""
+    limits = [check.physical_memory_bytes() // 2]
+    limits += [h for h in (check.address_space_headroom(), check.cgroup_headroom()) if h is not None]
+    return min(limits)
+
+
+#: How messages name the default limit.
+DEFAULT_LIMIT = "the default: half the physical memory, within any ulimit -v or container limit"
 
 
 def engine_bytes_per_state(s: Setup) -> int:
@@ -229,6 +237,13 @@ def engine_footprint(s: Setup, arr: np.ndarray) -> dict[str, int]:
     n = arr.size // s.system.dim
     copied = input_copy_bytes(arr) + (n * s.engine_dim * _FLOAT if s.time_transformed else 0)
     return {"inputs copied": copied, "engine state": n * engine_bytes_per_state(s)}
+
+
+def propagation_footprint(n: int, k: int) -> Footprint:
+    """What `propagate_kepler` of n states at k times holds, counted from the shapes
+    alone, before any pass over the values: the states' copy (NaN rows are filled in one)
+    and finiteness mask, the times' copy and mask, and the output."""
+    return Footprint({"inputs copied": n * 6 * (_FLOAT + 1) + k * (_FLOAT + 1), "output": n * k * 6 * _FLOAT})
 
 
 # --- the run -----------------------------------------------------------------------------
@@ -297,7 +312,7 @@ class RunPlan:
     def check_memory(self, s: Setup, arr: np.ndarray) -> None:
         self.footprint(s, arr).check(
             self.memory_limit,
-            "max_output_bytes" if self.max_output_bytes is not None else "half the physical memory; max_output_bytes= sets it",
+            "max_output_bytes" if self.max_output_bytes is not None else f"max_output_bytes, {DEFAULT_LIMIT}",
             "save fewer states with a larger save_every (or None), or integrate fewer orbits per call",
         )
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from typing import Any
 
 import numpy as np
@@ -105,12 +106,49 @@ def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
 
 def physical_memory_bytes() -> int:
     try:
-        return int(os_sysconf("SC_PHYS_PAGES") * os_sysconf("SC_PAGE_SIZE"))
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
     except (ValueError, OSError, AttributeError):
         return 8 << 30
 
 
-def os_sysconf(name: str) -> int:
-    import os
+def address_space_headroom() -> int | None:
+    """What the address-space limit (`ulimit -v`) leaves this process, or None without
+    one: past it every allocation fails, whatever the physical memory."""
+    try:
+        import resource
 
-    return int(os.sysconf(name))
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError):
+        return None
+    if soft == resource.RLIM_INFINITY:
+        return None
+    try:
+        with open("/proc/self/statm") as f:
+            used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        used = 0
+    return max(soft - used, 0)
+
+
+def cgroup_headroom() -> int | None:
+    """What the container's memory limit (cgroup v2 `memory.max`, or v1) leaves, or None
+    without one."""
+    for limit_file, usage_file in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
+        try:
+            with open(limit_file) as f:
+                text = f.read().strip()
+            if text == "max":
+                return None
+            limit = int(text)
+            with open(usage_file) as f:
+                usage = int(f.read().strip())
+        except (OSError, ValueError):
+            continue
+        # v1 reports "no limit" as a huge number, past any machine's memory.
+        if limit >= physical_memory_bytes():
+            return None
+        return max(limit - usage, 0)
+    return None

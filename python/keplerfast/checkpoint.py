@@ -83,17 +83,23 @@ def _version() -> str:
 # --- the container -------------------------------------------------------------------
 
 
+#: Bytes of a non-contiguous array copied at a time while it is written.
+_COPY_BLOCK = 8 << 20
+
+
 def _pieces(a: np.ndarray) -> Iterator[memoryview]:
-    """The bytes of `a` in C order as views of its own memory where it has contiguous
-    pieces (e.g. the filled rows of each orbit of a run's output), so that writing a large
-    array never copies it."""
+    """The bytes of `a` in C order: its own memory when contiguous, else copies of a few
+    MB at a time along its first axis (e.g. the filled rows of a run's output), so that
+    writing a large array never copies it whole."""
     if a.flags.c_contiguous:
         yield a.reshape(-1).data.cast("B")
-    elif a.ndim > 1:
-        for sub in a:
-            yield from _pieces(sub)
-    else:
+        return
+    if a.ndim == 0 or a.shape[0] == 0:
         yield np.ascontiguousarray(a).data.cast("B")
+        return
+    rows = max(1, _COPY_BLOCK // max(a[0].nbytes, 1))
+    for start in range(0, a.shape[0], rows):
+        yield np.ascontiguousarray(a[start : start + rows]).reshape(-1).data.cast("B")
 
 
 def write_file(
@@ -103,7 +109,7 @@ def write_file(
     lock for the write (or under `lock`, which the caller holds for the path)."""
     target = _path("path", path)
     layout = {}
-    blobs: list[bytes | memoryview] = []
+    payload: list[np.ndarray] = []
     offset = 0
     for name, arr in arrays.items():
         dtype = np.asarray(arr).dtype.newbyteorder("<").str
@@ -111,27 +117,30 @@ def write_file(
             raise TypeError(f"checkpoint array {name}: unsupported dtype {np.asarray(arr).dtype}")
         a = np.asarray(arr, dtype=dtype)
         layout[name] = {"dtype": dtype, "shape": list(a.shape), "offset": offset}
-        blobs.extend(_pieces(a))
+        payload.append(a)
         offset += a.nbytes
     text = json.dumps({**meta, "arrays": layout}, allow_nan=True).encode()
-    parts: list[bytes | memoryview] = [_LENGTH.pack(len(text)), text, *blobs]
-    digest = hashlib.sha256()
-    for part in parts:
-        digest.update(part)
-    header = _MAGIC + _HEADER.pack(FORMAT_VERSION, sum(len(p) for p in parts), digest.digest())
-
     if lock is None:
         with PathLock(target):
-            _write_atomically(target, header, parts)
+            _write_atomically(target, text, payload)
     else:
-        _write_atomically(target, header, parts)
+        _write_atomically(target, text, payload)
 
 
-def _write_atomically(target: Path, header: bytes, parts: list[bytes | memoryview]) -> None:
+def _write_atomically(target: Path, text: bytes, payload: list[np.ndarray]) -> None:
+    """One pass over the arrays: the header's digest is written last, over a placeholder."""
+    description = _LENGTH.pack(len(text)) + text
+    length = len(description) + sum(a.nbytes for a in payload)
+    digest = hashlib.sha256(description)
     with atomic_file(target) as f:
-        f.write(header)
-        for part in parts:
-            f.write(part)
+        f.write(_MAGIC + _HEADER.pack(FORMAT_VERSION, length, bytes(32)))
+        f.write(description)
+        for a in payload:
+            for piece in _pieces(a):
+                digest.update(piece)
+                f.write(piece)
+        f.seek(0)
+        f.write(_MAGIC + _HEADER.pack(FORMAT_VERSION, length, digest.digest()))
 
 
 @contextmanager
@@ -360,7 +369,7 @@ def load_simulation(path: str | os.PathLike[str]) -> "Simulation":
     meta, arrays = read_file(source)
     setup, states = _setup_of(source, meta, arrays)
     _plan.Footprint(_plan.engine_footprint(setup, states)).check(
-        _plan.default_memory_limit(), "half the physical memory", "this machine cannot hold the simulation"
+        _plan.default_memory_limit(), _plan.DEFAULT_LIMIT, "this machine cannot hold the simulation"
     )
     return _rebuild(source, meta, arrays)
 

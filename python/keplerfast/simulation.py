@@ -49,7 +49,7 @@ class Simulation:
         s = _plan.setup(system, method, dt, compensated, monitor)
         raw = check.state_array("y0", y0, s.system.dim)
         _plan.Footprint(_plan.engine_footprint(s, raw)).check(
-            _plan.default_memory_limit(), "half the physical memory", "step fewer orbits per Simulation"
+            _plan.default_memory_limit(), _plan.DEFAULT_LIMIT, "step fewer orbits per Simulation"
         )
         self._start(s, raw)
 
