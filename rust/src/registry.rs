@@ -6,8 +6,8 @@ use crate::error::{invalid, Error};
 use crate::integrators::{self, compositions, Scheme, Splitting};
 use crate::lanes::Block;
 use crate::systems::{
-    Kepler, KeplerLogH, KeplerRelativistic, KeplerWisdomHolman, RadialKepler, SimplePendulum,
-    SphericalPendulum, SplitHamiltonian, TwoBody,
+    Kepler, KeplerLogH, KeplerParams, KeplerRelativistic, KeplerWisdomHolman, RadialKepler,
+    SimplePendulum, SphericalPendulum, SplitHamiltonian, TwoBody,
 };
 
 /// Named parameters, as the Python layer passes them.
@@ -74,15 +74,18 @@ pub enum SystemSpec {
 impl SystemSpec {
     pub fn parse(name: &str, params: &Params) -> Result<Self, Error> {
         match name {
-            "Kepler" => Ok(SystemSpec::Kepler(Kepler {
-                gm: positive(params, "gm")?,
-                collision_radius: non_negative(params, "collision_radius")?,
-            })),
-            "KeplerRelativistic" => Ok(SystemSpec::KeplerRelativistic(KeplerRelativistic {
-                gm: positive(params, "gm")?,
-                c: positive(params, "c")?,
-                collision_radius: non_negative(params, "collision_radius")?,
-            })),
+            "Kepler" => Ok(SystemSpec::Kepler(Kepler(KeplerParams::new(
+                positive(params, "gm")?,
+                None,
+                non_negative(params, "collision_radius")?,
+            )))),
+            "KeplerRelativistic" => Ok(SystemSpec::KeplerRelativistic(KeplerRelativistic(
+                KeplerParams::new(
+                    positive(params, "gm")?,
+                    Some(positive(params, "c")?),
+                    non_negative(params, "collision_radius")?,
+                ),
+            ))),
             "SimplePendulum" => Ok(SystemSpec::SimplePendulum(SimplePendulum::new(
                 positive(params, "length")?,
                 finite(params, "g")?,
@@ -132,7 +135,7 @@ impl SystemSpec {
     fn kepler_params(&self) -> Option<(f64, Option<f64>, f64)> {
         match self {
             SystemSpec::Kepler(k) => Some((k.gm, None, k.collision_radius)),
-            SystemSpec::KeplerRelativistic(k) => Some((k.gm, Some(k.c), k.collision_radius)),
+            SystemSpec::KeplerRelativistic(k) => Some((k.gm, k.c, k.collision_radius)),
             _ => None,
         }
     }
@@ -198,10 +201,14 @@ impl SystemSpec {
         };
         match (split, self.kepler_params()) {
             (Split::KeplerPerturbation, Some((gm, c, radius))) => {
-                return build(KeplerWisdomHolman::new(gm, c, radius), settings, y)
+                return build(
+                    KeplerWisdomHolman(KeplerParams::new(gm, c, radius)),
+                    settings,
+                    y,
+                )
             }
             (Split::LogH, Some((gm, c, radius))) => {
-                return build(KeplerLogH::new(gm, c, radius), settings, y)
+                return build(KeplerLogH(KeplerParams::new(gm, c, radius)), settings, y)
             }
             _ => {}
         }

@@ -5,9 +5,6 @@
 //! the end of one stage and the kick at the start of the next.
 
 pub mod kepler;
-pub mod kepler_logh;
-pub mod kepler_relativistic;
-pub mod kepler_wh;
 pub mod radial_kepler;
 pub mod simple_pendulum;
 pub mod spherical_pendulum;
@@ -15,10 +12,7 @@ pub mod two_body;
 
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 
-pub use kepler::Kepler;
-pub use kepler_logh::KeplerLogH;
-pub use kepler_relativistic::KeplerRelativistic;
-pub use kepler_wh::KeplerWisdomHolman;
+pub use kepler::{Kepler, KeplerLogH, KeplerParams, KeplerRelativistic, KeplerWisdomHolman};
 pub use radial_kepler::RadialKepler;
 pub use simple_pendulum::SimplePendulum;
 pub use spherical_pendulum::SphericalPendulum;

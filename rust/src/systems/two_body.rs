@@ -4,7 +4,7 @@
 //! v1 += −h G m2 r/|r|³ and v2 += h G m1 r/|r|³, equal and opposite impulses, so the
 //! total momentum and angular momentum are conserved by each sub-flow.
 
-use super::kepler::cross;
+use super::kepler::{cross, radial, reversed};
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 
@@ -109,12 +109,11 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     fn passed_through_singularity(&self, start: &[f64; 12], end: &[f64; 12]) -> bool {
-        self.on_collision_course(start)
-            && super::kepler::reversed(&relative(start, 0), &relative(end, 0))
+        self.on_collision_course(start) && reversed(&relative(start, 0), &relative(end, 0))
     }
 
     fn on_collision_course(&self, s: &[f64; 12]) -> bool {
-        super::kepler::radial(&relative(s, 0), &relative(s, 6))
+        radial(&relative(s, 0), &relative(s, 6))
     }
 
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {

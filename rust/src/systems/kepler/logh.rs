@@ -36,10 +36,9 @@
 //! The energy monitored is the physical one, ½|v|² − U (formula for formula that of
 //! `Kepler`, or of `KeplerRelativistic` with c).
 
-use super::kepler::cross;
-use super::kepler_relativistic::relativistic_energy;
-use super::{separation_fault, Fault, SplitHamiltonian};
+use super::{cross, dot, lane_r2, lane_v2, relativistic_energy, KeplerLogH};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::systems::{separation_fault, Fault, SplitHamiltonian};
 
 /// Slot of the physical time.
 const TIME: usize = 6;
@@ -48,31 +47,7 @@ const PT: usize = 7;
 /// Slot of the orbit's h² (zero when Newtonian).
 const H2: usize = 8;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct KeplerLogH {
-    pub gm: f64,
-    /// The speed of light; `None` is Newtonian.
-    pub c: Option<f64>,
-    /// An orbit whose separation falls to this radius (or to zero) stops with
-    /// `Fault::Collision`.
-    pub collision_radius: f64,
-}
-
 impl KeplerLogH {
-    pub fn new(gm: f64, c: Option<f64>, collision_radius: f64) -> Self {
-        KeplerLogH {
-            gm,
-            c,
-            collision_radius,
-        }
-    }
-
-    /// 1/c², zero when Newtonian (as `KeplerRelativistic` forms it).
-    #[inline(always)]
-    fn inv_c2(&self) -> f64 {
-        self.c.map_or(0.0, |c| 1.0 / (c * c))
-    }
-
     /// The physical energy ½v² − U of one lane.
     #[inline(always)]
     fn physical_energy(&self, r2: f64, v2: f64, h2: f64) -> f64 {
@@ -94,17 +69,9 @@ impl SplitHamiltonian<9> for KeplerLogH {
     const HAS_ANGULAR_MOMENTUM: bool = true;
 
     fn from_public(&self, y: &[f64]) -> [f64; 9] {
-        let h2 = if self.c.is_some() {
-            let hx = y[1] * y[5] - y[2] * y[4];
-            let hy = y[2] * y[3] - y[0] * y[5];
-            let hz = y[0] * y[4] - y[1] * y[3];
-            hx * hx + hy * hy + hz * hz
-        } else {
-            0.0
-        };
-        let r2 = y[0] * y[0] + y[1] * y[1] + y[2] * y[2];
-        let v2 = y[3] * y[3] + y[4] * y[4] + y[5] * y[5];
-        let p_t = -self.physical_energy(r2, v2, h2);
+        let h2 = self.orbit_h2(y);
+        let (r, v) = (&y[..3], &y[3..6]);
+        let p_t = -self.physical_energy(dot(r, r), dot(v, v), h2);
         [y[0], y[1], y[2], y[3], y[4], y[5], y[6], p_t, h2]
     }
 
@@ -117,7 +84,7 @@ impl SplitHamiltonian<9> for KeplerLogH {
     fn kick_rate<const L: usize>(&self, b: &mut Block<9, L>, rate: &mut [Lanes<L>; 9]) {
         let s = &b.s;
         for l in 0..L {
-            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
+            let v2 = lane_v2(s, l);
             let dt_ds = 1.0 / (0.5 * v2 + s[PT][l]);
             rate[0][l] = s[3][l] * dt_ds;
             rate[1][l] = s[4][l] * dt_ds;
@@ -130,8 +97,7 @@ impl SplitHamiltonian<9> for KeplerLogH {
     #[inline(always)]
     fn drift<U: Update, const L: usize>(&self, b: &mut Block<9, L>, h: f64) {
         let s = &b.s;
-        let r2: Lanes<L> =
-            std::array::from_fn(|l| s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l]);
+        let r2: Lanes<L> = std::array::from_fn(|l| lane_r2(s, l));
         let factor: Lanes<L> = std::array::from_fn(|l| self.kick_factor(r2[l], s[H2][l]));
         for (closest, &r2) in b.closest.iter_mut().zip(&r2) {
             *closest = closest.min(r2);
@@ -145,8 +111,8 @@ impl SplitHamiltonian<9> for KeplerLogH {
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 9], ds: &mut [Lanes<L>; 9]) {
         for l in 0..L {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
-            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
+            let r2 = lane_r2(s, l);
+            let v2 = lane_v2(s, l);
             let dt_ds = 1.0 / (0.5 * v2 + s[PT][l]);
             let k = self.kick_factor(r2, s[H2][l]);
             for i in 0..3 {
@@ -162,8 +128,8 @@ impl SplitHamiltonian<9> for KeplerLogH {
     #[inline(always)]
     fn energy<const L: usize>(&self, s: &[Lanes<L>; 9]) -> Lanes<L> {
         std::array::from_fn(|l| {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
-            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
+            let r2 = lane_r2(s, l);
+            let v2 = lane_v2(s, l);
             self.physical_energy(r2, v2, s[H2][l])
         })
     }
@@ -188,21 +154,25 @@ impl SplitHamiltonian<9> for KeplerLogH {
 mod tests {
     use super::*;
     use crate::lanes::Plain;
-    use crate::systems::{Kepler, KeplerRelativistic};
+    use crate::systems::kepler::{Kepler, KeplerParams, KeplerRelativistic};
+
+    fn logh(gm: f64, c: Option<f64>) -> KeplerLogH {
+        KeplerLogH(KeplerParams::new(gm, c, 0.0))
+    }
 
     const Y: [f64; 7] = [0.7, -0.4, 0.2, 0.1, 1.1, -0.3, 0.0];
 
     #[test]
     fn the_energies_are_those_of_the_physical_systems() {
-        let newton = Kepler::new(2.0);
-        let rel = KeplerRelativistic::new(2.0, 3.0);
+        let newton = Kepler(KeplerParams::new(2.0, None, 0.0));
+        let rel = KeplerRelativistic(KeplerParams::new(2.0, Some(3.0), 0.0));
         for (logh, e) in [
             (
-                KeplerLogH::new(2.0, None, 0.0),
+                logh(2.0, None),
                 newton.energy(&Block::<6, 1>::from_states(&[newton.from_public(&Y)]).s)[0],
             ),
             (
-                KeplerLogH::new(2.0, Some(3.0), 0.0),
+                logh(2.0, Some(3.0)),
                 rel.energy(&Block::<7, 1>::from_states(&[rel.from_public(&Y)]).s)[0],
             ),
         ] {
@@ -220,7 +190,7 @@ mod tests {
         // −∂/∂x of −ln U, by central differences, against the velocity change of the
         // flow of −ln U over a unit time.
         for c in [None, Some(3.0)] {
-            let k = KeplerLogH::new(2.0, c, 0.0);
+            let k = logh(2.0, c);
             let s0 = k.from_public(&Y);
             let mut b = Block::<9, 1>::from_states(&[s0]);
             k.drift::<Plain, 1>(&mut b, 1.0);
@@ -242,7 +212,7 @@ mod tests {
 
     #[test]
     fn the_position_flow_advances_time_by_h_over_t_plus_pt() {
-        let k = KeplerLogH::new(1.0, None, 0.0);
+        let k = logh(1.0, None);
         let s0 = k.from_public(&Y);
         let mut rate = [[0.0; 1]; 9];
         k.kick_rate(&mut Block::<9, 1>::from_states(&[s0]), &mut rate);

@@ -27,40 +27,15 @@
 
 use std::f64::consts::TAU;
 
-use super::kepler::cross;
-use super::kepler_relativistic::{relativistic_energy, relativistic_radial_factor};
-use super::{separation_fault, Fault, SplitHamiltonian};
+use super::{
+    cross, lane_r2, lane_v2, relativistic_energy, relativistic_radial_factor, KeplerWisdomHolman,
+};
 use crate::analytic::universal::{lagrange_coefficients, SolverError};
 use crate::lanes::{Block, Lanes, Update};
+use crate::systems::{Fault, SplitHamiltonian};
 
 /// Slot of the orbit's h² (zero when Newtonian: no kick reads it).
 const H2: usize = 6;
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct KeplerWisdomHolman {
-    pub gm: f64,
-    /// The speed of light; `None` is Newtonian (no perturbation).
-    pub c: Option<f64>,
-    /// An orbit whose separation falls to this radius (or to zero) stops with
-    /// `Fault::Collision`.
-    pub collision_radius: f64,
-}
-
-impl KeplerWisdomHolman {
-    pub fn new(gm: f64, c: Option<f64>, collision_radius: f64) -> Self {
-        KeplerWisdomHolman {
-            gm,
-            c,
-            collision_radius,
-        }
-    }
-
-    /// 1/c², zero when Newtonian (as `KeplerRelativistic` forms it).
-    #[inline(always)]
-    fn inv_c2(&self) -> f64 {
-        self.c.map_or(0.0, |c| 1.0 / (c * c))
-    }
-}
 
 /// The squared pericentre distance of the Kepler orbit through (r0, v0) if the drift over
 /// a time `h` (either sign) to (r1, v1) passes its pericentre, else infinity.
@@ -110,15 +85,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
     const HAS_ANGULAR_MOMENTUM: bool = true;
 
     fn from_public(&self, y: &[f64]) -> [f64; 7] {
-        let h2 = if self.c.is_some() {
-            let hx = y[1] * y[5] - y[2] * y[4];
-            let hy = y[2] * y[3] - y[0] * y[5];
-            let hz = y[0] * y[4] - y[1] * y[3];
-            hx * hx + hy * hy + hz * hz
-        } else {
-            0.0
-        };
-        [y[0], y[1], y[2], y[3], y[4], y[5], h2]
+        [y[0], y[1], y[2], y[3], y[4], y[5], self.orbit_h2(y)]
     }
 
     fn to_public(&self, s: &[f64; 7], y: &mut [f64]) {
@@ -130,7 +97,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
         let inv_c2 = self.inv_c2();
         let s = &b.s;
         for l in 0..L {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let r2 = lane_r2(s, l);
             b.closest[l] = b.closest[l].min(r2);
             let k = -self.gm / (r2 * r2.sqrt()) * (3.0 * s[H2][l] * inv_c2 / r2);
             rate[3][l] = k * s[0][l];
@@ -180,7 +147,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 7], ds: &mut [Lanes<L>; 7]) {
         let inv_c2 = self.inv_c2();
         for l in 0..L {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let r2 = lane_r2(s, l);
             let k = relativistic_radial_factor(self.gm, inv_c2, r2, s[H2][l]);
             for i in 0..3 {
                 ds[i][l] = s[3 + i][l];
@@ -194,9 +161,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
     fn energy<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
         let inv_c2 = self.inv_c2();
         std::array::from_fn(|l| {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
-            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
-            relativistic_energy(self.gm, inv_c2, r2, v2, s[H2][l])
+            relativistic_energy(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
         })
     }
 
@@ -206,8 +171,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
     }
 
     fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {
-        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        separation_fault(s, r2, closest, self.collision_radius)
+        self.0.fault(s, closest)
     }
 }
 
@@ -216,13 +180,18 @@ mod tests {
     use super::*;
     use crate::analytic::universal::propagate;
     use crate::lanes::{Compensated, Plain};
-    use crate::systems::{non_finite, Kepler, KeplerRelativistic};
+    use crate::systems::kepler::{Kepler, KeplerParams, KeplerRelativistic};
+    use crate::systems::non_finite;
+
+    fn wh(gm: f64, c: Option<f64>, collision_radius: f64) -> KeplerWisdomHolman {
+        KeplerWisdomHolman(KeplerParams::new(gm, c, collision_radius))
+    }
 
     const Y: [f64; 6] = [0.7, -0.4, 0.2, 0.1, 1.1, -0.3];
 
     #[test]
     fn the_drift_is_the_exact_kepler_flow() {
-        let k = KeplerWisdomHolman::new(1.3, None, 0.0);
+        let k = wh(1.3, None, 0.0);
         let mut b = Block::<7, 1>::from_states(&[k.from_public(&Y)]);
         k.drift::<Plain, 1>(&mut b, 0.37);
         let (r, v) = propagate(1.3, [Y[0], Y[1], Y[2]], [Y[3], Y[4], Y[5]], 0.37).unwrap();
@@ -235,9 +204,9 @@ mod tests {
     #[test]
     fn kick_plus_kepler_force_is_the_relativistic_force() {
         let (wh, rel, newton) = (
-            KeplerWisdomHolman::new(2.0, Some(3.0), 0.0),
-            KeplerRelativistic::new(2.0, 3.0),
-            Kepler::new(2.0),
+            wh(2.0, Some(3.0), 0.0),
+            KeplerRelativistic(KeplerParams::new(2.0, Some(3.0), 0.0)),
+            Kepler(KeplerParams::new(2.0, None, 0.0)),
         );
         let mut kick = [[0.0; 1]; 7];
         wh.kick_rate(
@@ -265,7 +234,7 @@ mod tests {
 
     #[test]
     fn newtonian_kicks_are_zero() {
-        let k = KeplerWisdomHolman::new(1.0, None, 0.0);
+        let k = wh(1.0, None, 0.0);
         let mut rate = [[1.0; 1]; 7];
         k.kick_rate(
             &mut Block::<7, 1>::from_states(&[k.from_public(&Y)]),
@@ -276,7 +245,7 @@ mod tests {
 
     #[test]
     fn a_failed_solve_turns_only_its_lane_nan() {
-        let k = KeplerWisdomHolman::new(1.0, None, 0.0);
+        let k = wh(1.0, None, 0.0);
         // Lane 1 overflows inside the solver (|v|² |r|/GM is not representable).
         let bad = [1.0, 0.0, 0.0, 0.0, 1e300, 0.0];
         let mut b = Block::<7, 2>::from_states(&[k.from_public(&Y), k.from_public(&bad)]);
@@ -290,7 +259,7 @@ mod tests {
     fn a_radial_plunge_is_a_collision() {
         // Falling straight in from rest at r = 1 reaches r = 0 at t = π/(2√2); the
         // universal-variable flow comes out the other side, bouncing.
-        let k = KeplerWisdomHolman::new(1.0, None, 0.0);
+        let k = wh(1.0, None, 0.0);
         let fall = std::f64::consts::PI / 8f64.sqrt();
         for (h, collides) in [(0.9 * fall, false), (1.1 * fall, true)] {
             let mut b =
@@ -305,7 +274,7 @@ mod tests {
     fn a_pericentre_between_the_endpoints_is_seen() {
         // e = 0.9, a = 1: q = 0.1. One drift from apocentre across the pericentre to the
         // apocentre again's mirror point; the endpoints stay far out.
-        let k = KeplerWisdomHolman::new(1.0, None, 0.2);
+        let k = wh(1.0, None, 0.2);
         let apo = [-1.9, 0.0, 0.0, 0.0, -(0.1f64 / 1.9).sqrt(), 0.0];
         let period = TAU;
         for (h, passes) in [

@@ -7,35 +7,21 @@
 //! sub-flow changes, so every orbit of a batch keeps its own. The Newtonian `Kepler`
 //! stays separate, free of the extra multiply on its hot path.
 
-use super::kepler::cross;
-use super::{separation_fault, Fault, SplitHamiltonian};
+use super::{
+    cross, lane_r2, lane_v2, plunged_through_centre, radial, relativistic_energy,
+    relativistic_radial_factor, KeplerRelativistic,
+};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::systems::{Fault, SplitHamiltonian};
 
 /// Slot of the orbit's h².
 const H2: usize = 6;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct KeplerRelativistic {
-    pub gm: f64,
-    pub c: f64,
-    /// An orbit whose separation falls to this radius (or to zero) stops with
-    /// `Fault::Collision`.
-    pub collision_radius: f64,
-}
-
 impl KeplerRelativistic {
-    pub fn new(gm: f64, c: f64) -> Self {
-        KeplerRelativistic {
-            gm,
-            c,
-            collision_radius: 0.0,
-        }
-    }
-
     /// −GM (1 + 3h²/(c² r²)) / r³ for r², the factor of r in the acceleration.
     #[inline(always)]
     fn radial_factor(&self, r2: f64, h2: f64) -> f64 {
-        relativistic_radial_factor(self.gm, 1.0 / (self.c * self.c), r2, h2)
+        relativistic_radial_factor(self.gm, self.inv_c2(), r2, h2)
     }
 }
 
@@ -45,18 +31,7 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
     const HAS_ANGULAR_MOMENTUM: bool = true;
 
     fn from_public(&self, y: &[f64]) -> [f64; 7] {
-        let hx = y[1] * y[5] - y[2] * y[4];
-        let hy = y[2] * y[3] - y[0] * y[5];
-        let hz = y[0] * y[4] - y[1] * y[3];
-        [
-            y[0],
-            y[1],
-            y[2],
-            y[3],
-            y[4],
-            y[5],
-            hx * hx + hy * hy + hz * hz,
-        ]
+        [y[0], y[1], y[2], y[3], y[4], y[5], self.orbit_h2(y)]
     }
 
     fn to_public(&self, s: &[f64; 7], y: &mut [f64]) {
@@ -67,7 +42,7 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
     fn kick_rate<const L: usize>(&self, b: &mut Block<7, L>, rate: &mut [Lanes<L>; 7]) {
         let s = &b.s;
         for l in 0..L {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let r2 = lane_r2(s, l);
             b.closest[l] = b.closest[l].min(r2);
             let k = self.radial_factor(r2, s[H2][l]);
             rate[3][l] = k * s[0][l];
@@ -87,7 +62,7 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 7], ds: &mut [Lanes<L>; 7]) {
         for l in 0..L {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let r2 = lane_r2(s, l);
             let k = self.radial_factor(r2, s[H2][l]);
             for i in 0..3 {
                 ds[i][l] = s[3 + i][l];
@@ -99,11 +74,9 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
 
     #[inline(always)]
     fn energy<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
-        let inv_c2 = 1.0 / (self.c * self.c);
+        let inv_c2 = self.inv_c2();
         std::array::from_fn(|l| {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
-            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
-            relativistic_energy(self.gm, inv_c2, r2, v2, s[H2][l])
+            relativistic_energy(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
         })
     }
 
@@ -113,41 +86,27 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
     }
 
     fn passed_through_singularity(&self, start: &[f64; 7], end: &[f64; 7]) -> bool {
-        self.on_collision_course(start) && super::kepler::reversed(&start[..3], &end[..3])
+        plunged_through_centre(start, end)
     }
 
     fn on_collision_course(&self, s: &[f64; 7]) -> bool {
-        super::kepler::radial(&s[..3], &s[3..6])
+        radial(&s[..3], &s[3..6])
     }
 
     fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {
-        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        separation_fault(s, r2, closest, self.collision_radius)
+        self.0.fault(s, closest)
     }
-}
-
-/// k of the acceleration a = k r, −GM/r³ (1 + 3h²/(c² r²)), from r², h² and 1/c².
-#[inline(always)]
-pub(crate) fn relativistic_radial_factor(gm: f64, inv_c2: f64, r2: f64, h2: f64) -> f64 {
-    -gm / (r2 * r2.sqrt()) * (1.0 + 3.0 * h2 * inv_c2 / r2)
-}
-
-/// The conserved energy ½v² − GM/r − GM h²/(c² r³) of one state, from r², v², h² and
-/// 1/c² (zero: Newtonian). Shared by every split of the relativistic Kepler problem.
-#[inline(always)]
-pub(crate) fn relativistic_energy(gm: f64, inv_c2: f64, r2: f64, v2: f64, h2: f64) -> f64 {
-    0.5 * v2 - gm / r2.sqrt() * (1.0 + h2 * inv_c2 / r2)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::systems::Kepler;
+    use crate::systems::kepler::{Kepler, KeplerParams};
 
     #[test]
     fn the_correction_is_the_gradient_of_its_potential() {
         // −∂/∂x of −GM/r − GM h²/(c² r³), by central differences, against the kick rate.
-        let k = KeplerRelativistic::new(1.0, 3.0);
+        let k = KeplerRelativistic(KeplerParams::new(1.0, Some(3.0), 0.0));
         let s0 = k.from_public(&[0.7, -0.4, 0.2, 0.1, 1.1, -0.3]);
         let mut b = Block::<7, 1>::from_states(&[s0]);
         let mut rate = [[0.0; 1]; 7];
@@ -174,8 +133,8 @@ mod tests {
     #[test]
     fn a_large_c_is_newtonian() {
         let y = [1.0, 0.2, -0.1, 0.0, 1.2, 0.3];
-        let k = KeplerRelativistic::new(2.0, 1e12);
-        let n = Kepler::new(2.0);
+        let k = KeplerRelativistic(KeplerParams::new(2.0, Some(1e12), 0.0));
+        let n = Kepler(KeplerParams::new(2.0, None, 0.0));
         let (mut rk, mut rn) = ([[0.0; 1]; 7], [[0.0; 1]; 6]);
         k.kick_rate(
             &mut Block::<7, 1>::from_states(&[k.from_public(&y)]),

@@ -1,25 +1,9 @@
 //! The Kepler problem of the relative coordinate, H = ½|v|² − GM/|r| per unit reduced
 //! mass. Drift: r += h v. Kick: v += h a(r), with a = −GM r/|r|³.
 
-use super::{separation_fault, Fault, SplitHamiltonian};
+use super::{cross, lane_r2, lane_v2, plunged_through_centre, radial, Kepler};
 use crate::lanes::{Block, Lanes, Update};
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Kepler {
-    pub gm: f64,
-    /// An orbit whose separation falls to this radius (or to zero) stops with
-    /// `Fault::Collision`.
-    pub collision_radius: f64,
-}
-
-impl Kepler {
-    pub fn new(gm: f64) -> Self {
-        Kepler {
-            gm,
-            collision_radius: 0.0,
-        }
-    }
-}
+use crate::systems::{Fault, SplitHamiltonian};
 
 impl SplitHamiltonian<6> for Kepler {
     const PUBLIC_DIM: usize = 6;
@@ -38,7 +22,7 @@ impl SplitHamiltonian<6> for Kepler {
     fn kick_rate<const L: usize>(&self, b: &mut Block<6, L>, rate: &mut [Lanes<L>; 6]) {
         let s = &b.s;
         for l in 0..L {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let r2 = lane_r2(s, l);
             b.closest[l] = b.closest[l].min(r2);
             let k = -self.gm / (r2 * r2.sqrt());
             rate[3][l] = k * s[0][l];
@@ -91,7 +75,7 @@ impl SplitHamiltonian<6> for Kepler {
         // A loop-invariant branch: the compiler writes the loop once for each case.
         let (drifting, h) = (h_drift.is_some(), h_drift.unwrap_or(0.0));
         for l in 0..L {
-            let r2 = r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l];
+            let r2 = lane_r2(r, l);
             b.closest[l] = b.closest[l].min(r2);
             let k = -self.gm / (r2 * r2.sqrt());
             for i in 0..3 {
@@ -109,7 +93,7 @@ impl SplitHamiltonian<6> for Kepler {
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 6], ds: &mut [Lanes<L>; 6]) {
         for l in 0..L {
-            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let r2 = lane_r2(s, l);
             let k = -self.gm / (r2 * r2.sqrt());
             for i in 0..3 {
                 ds[i][l] = s[3 + i][l];
@@ -120,11 +104,7 @@ impl SplitHamiltonian<6> for Kepler {
 
     #[inline(always)]
     fn energy<const L: usize>(&self, s: &[Lanes<L>; 6]) -> Lanes<L> {
-        std::array::from_fn(|l| {
-            let r = (s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l]).sqrt();
-            let v2 = s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l];
-            0.5 * v2 - self.gm / r
-        })
+        std::array::from_fn(|l| 0.5 * lane_v2(s, l) - self.gm / lane_r2(s, l).sqrt())
     }
 
     #[inline(always)]
@@ -133,7 +113,7 @@ impl SplitHamiltonian<6> for Kepler {
     }
 
     fn passed_through_singularity(&self, start: &[f64; 6], end: &[f64; 6]) -> bool {
-        radial(&start[..3], &start[3..6]) && reversed(&start[..3], &end[..3])
+        plunged_through_centre(start, end)
     }
 
     fn on_collision_course(&self, s: &[f64; 6]) -> bool {
@@ -141,47 +121,8 @@ impl SplitHamiltonian<6> for Kepler {
     }
 
     fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {
-        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        separation_fault(s, r2, closest, self.collision_radius)
+        self.0.fault(s, closest)
     }
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// Radial to round-off, |r × v| ≤ 64 ε |r| |v|: an orbit that falls straight in.
-pub(crate) fn radial(r: &[f64], v: &[f64]) -> bool {
-    let h = [
-        r[1] * v[2] - r[2] * v[1],
-        r[2] * v[0] - r[0] * v[2],
-        r[0] * v[1] - r[1] * v[0],
-    ];
-    let tolerance = 64.0 * f64::EPSILON;
-    dot(&h, &h) <= tolerance * tolerance * dot(r, r) * dot(v, v)
-}
-
-/// A radial orbit whose position reversed its direction went through the centre.
-pub(crate) fn reversed(r0: &[f64], r1: &[f64]) -> bool {
-    dot(r0, r1) < 0.0
-}
-
-/// (s[q..q+3] × s[p..p+3]) per lane.
-#[inline(always)]
-pub(crate) fn cross<const N: usize, const L: usize>(
-    s: &[Lanes<L>; N],
-    q: usize,
-    p: usize,
-) -> [Lanes<L>; 3] {
-    let mut h = [[0.0; L]; 3];
-    for l in 0..L {
-        let (x, y, z) = (s[q][l], s[q + 1][l], s[q + 2][l]);
-        let (vx, vy, vz) = (s[p][l], s[p + 1][l], s[p + 2][l]);
-        h[0][l] = y * vz - z * vy;
-        h[1][l] = z * vx - x * vz;
-        h[2][l] = x * vy - y * vx;
-    }
-    h
 }
 
 #[cfg(test)]
@@ -190,6 +131,7 @@ mod tests {
     use crate::integrators::compositions::splittings;
     use crate::integrators::stepper::{splitting_step, ScaledSplitting};
     use crate::lanes::{Compensated, Plain};
+    use crate::systems::kepler::KeplerParams;
 
     /// Kepler without its fused stages: the trait's sub-flows one after another.
     #[derive(Clone)]
@@ -251,7 +193,7 @@ mod tests {
 
     #[test]
     fn fused_stages_give_the_bits_of_the_sub_flows_in_turn() {
-        let k = Kepler::new(1.3);
+        let k = Kepler(KeplerParams::new(1.3, None, 0.0));
         for method in ["leapfrog", "yoshida4", "blanesmoan6", "kahanli8"] {
             let (fused, plain) = (
                 run::<_, Compensated>(&k, method, 500),

@@ -1,0 +1,172 @@
+//! The Kepler problem of the relative coordinate, per unit reduced mass, with the seed's
+//! optional relativistic correction, in the four forms the engine integrates:
+//!
+//! * [`newtonian`]: H = ½|v|² − GM/r split as drift (r += h v) and kick (v += h a);
+//! * [`relativistic`]: the same split with the potential −GM/r − GM h²/(c² r³);
+//! * [`wisdom_holman`]: H = H_Kepler + H_perturbation, the exact Kepler flow as the drift
+//!   (Wisdom & Holman 1991), for "kepler", "wh", "wh4" and "wh6";
+//! * [`logh`]: the logarithmic Hamiltonian in extended phase space (Mikkola & Tanikawa
+//!   1999; Preto & Tremaine 1999), for "logh" and "logh4".
+//!
+//! All four are built from one [`KeplerParams`]; what they share (the relativistic
+//! orbit parameter h², the r² and v² of a lane, the energy and force of the potential,
+//! the collision test) is written here once.
+
+pub mod logh;
+pub mod newtonian;
+pub mod relativistic;
+pub mod wisdom_holman;
+
+use std::ops::Deref;
+
+use super::{separation_fault, Fault};
+use crate::lanes::Lanes;
+
+/// The parameters of a Kepler problem, whatever form integrates it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeplerParams {
+    pub gm: f64,
+    /// The speed of light; `None` is Newtonian.
+    pub c: Option<f64>,
+    /// An orbit whose separation falls to this radius (or to zero) stops with
+    /// `Fault::Collision`.
+    pub collision_radius: f64,
+}
+
+impl KeplerParams {
+    pub fn new(gm: f64, c: Option<f64>, collision_radius: f64) -> Self {
+        KeplerParams {
+            gm,
+            c,
+            collision_radius,
+        }
+    }
+
+    /// 1/c², zero when Newtonian.
+    #[inline(always)]
+    pub fn inv_c2(&self) -> f64 {
+        self.c.map_or(0.0, |c| 1.0 / (c * c))
+    }
+
+    /// The orbit's squared angular momentum |r × v|² from its public state, the
+    /// parameter h² of the relativistic term (zero when Newtonian: nothing reads it).
+    pub fn orbit_h2(&self, y: &[f64]) -> f64 {
+        if self.c.is_none() {
+            return 0.0;
+        }
+        let hx = y[1] * y[5] - y[2] * y[4];
+        let hy = y[2] * y[3] - y[0] * y[5];
+        let hz = y[0] * y[4] - y[1] * y[3];
+        hx * hx + hy * hy + hz * hz
+    }
+
+    /// The fault of a state whose position is in slots 0..3.
+    pub fn fault<const N: usize>(&self, s: &[f64; N], closest: f64) -> Option<Fault> {
+        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
+        separation_fault(s, r2, closest, self.collision_radius)
+    }
+}
+
+/// The four forms, each a `KeplerParams` under its own type (so that each has its own
+/// `SplitHamiltonian`), reading the parameters through `Deref`.
+macro_rules! kepler_form {
+    ($(#[$doc:meta])* $name:ident) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, PartialEq)]
+        pub struct $name(pub KeplerParams);
+
+        impl Deref for $name {
+            type Target = KeplerParams;
+            #[inline(always)]
+            fn deref(&self) -> &KeplerParams {
+                &self.0
+            }
+        }
+    };
+}
+
+kepler_form!(
+    /// The Newtonian kick/drift split (`c` is ignored: see [`KeplerRelativistic`]).
+    Kepler
+);
+kepler_form!(
+    /// The relativistic kick/drift split; `c` must be given.
+    KeplerRelativistic
+);
+kepler_form!(
+    /// The Wisdom–Holman split: exact Kepler drift, relativistic kick.
+    KeplerWisdomHolman
+);
+kepler_form!(
+    /// The logarithmic Hamiltonian, time-transformed.
+    KeplerLogH
+);
+
+/// r² of lane `l`, the position in slots 0..3 of `s`.
+#[inline(always)]
+pub(crate) fn lane_r2<const L: usize>(s: &[Lanes<L>], l: usize) -> f64 {
+    s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l]
+}
+
+/// v² of lane `l`, the velocity in slots 3..6 of `s`.
+#[inline(always)]
+pub(crate) fn lane_v2<const L: usize>(s: &[Lanes<L>], l: usize) -> f64 {
+    s[3][l] * s[3][l] + s[4][l] * s[4][l] + s[5][l] * s[5][l]
+}
+
+/// k of the acceleration a = k r, −GM/r³ (1 + 3h²/(c² r²)), from r², h² and 1/c².
+#[inline(always)]
+pub(crate) fn relativistic_radial_factor(gm: f64, inv_c2: f64, r2: f64, h2: f64) -> f64 {
+    -gm / (r2 * r2.sqrt()) * (1.0 + 3.0 * h2 * inv_c2 / r2)
+}
+
+/// The conserved energy ½v² − GM/r − GM h²/(c² r³) of one state, from r², v², h² and
+/// 1/c² (zero: Newtonian). Shared by every split of the relativistic Kepler problem.
+#[inline(always)]
+pub(crate) fn relativistic_energy(gm: f64, inv_c2: f64, r2: f64, v2: f64, h2: f64) -> f64 {
+    0.5 * v2 - gm / r2.sqrt() * (1.0 + h2 * inv_c2 / r2)
+}
+
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Radial to round-off, |r × v| ≤ 64 ε |r| |v|: an orbit that falls straight in.
+pub(crate) fn radial(r: &[f64], v: &[f64]) -> bool {
+    let h = [
+        r[1] * v[2] - r[2] * v[1],
+        r[2] * v[0] - r[0] * v[2],
+        r[0] * v[1] - r[1] * v[0],
+    ];
+    let tolerance = 64.0 * f64::EPSILON;
+    dot(&h, &h) <= tolerance * tolerance * dot(r, r) * dot(v, v)
+}
+
+/// A radial orbit whose position reversed its direction went through the centre.
+pub(crate) fn reversed(r0: &[f64], r1: &[f64]) -> bool {
+    dot(r0, r1) < 0.0
+}
+
+/// Whether a kick/drift step from `start` to `end` (position in slots 0..3, velocity in
+/// 3..6) carried a radial plunge through r = 0 without a force evaluation seeing it.
+pub(crate) fn plunged_through_centre<const N: usize>(start: &[f64; N], end: &[f64; N]) -> bool {
+    radial(&start[..3], &start[3..6]) && reversed(&start[..3], &end[..3])
+}
+
+/// (s[q..q+3] × s[p..p+3]) per lane.
+#[inline(always)]
+pub(crate) fn cross<const N: usize, const L: usize>(
+    s: &[Lanes<L>; N],
+    q: usize,
+    p: usize,
+) -> [Lanes<L>; 3] {
+    let mut h = [[0.0; L]; 3];
+    for l in 0..L {
+        let (x, y, z) = (s[q][l], s[q + 1][l], s[q + 2][l]);
+        let (vx, vy, vz) = (s[p][l], s[p + 1][l], s[p + 2][l]);
+        h[0][l] = y * vz - z * vy;
+        h[1][l] = z * vx - x * vz;
+        h[2][l] = x * vy - y * vx;
+    }
+    h
+}
