@@ -257,7 +257,7 @@ def test_gravity_may_be_zero_or_negative() -> None:
         ("SimplePendulum", [("length", -1.0), ("g", 1.0), ("mass", 1.0)], "length"),
         ("SphericalPendulum", [("length", 1.0), ("g", np.nan), ("mass", 1.0)], "g"),
         ("RadialKepler", [("gm", 1.0), ("c", 0.0)], "c"),
-        ("KeplerRelativistic", [("gm", 1.0), ("collision_radius", 0.0)], "c"),
+        ("Kepler", [("gm", 1.0), ("c", 0.0), ("collision_radius", 0.0)], "c"),
         ("TwoBody", [("m1", 1.0), ("m2", 1.0), ("G", -1.0), ("collision_radius", 0.0)], "G"),
     ],
 )

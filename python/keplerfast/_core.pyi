@@ -1,23 +1,48 @@
 """Type stubs of the Rust extension (private: use the `keplerfast` package)."""
 
-from typing import final
+from typing import Literal, TypedDict, final
 
 import numpy as np
 from numpy.typing import NDArray
 
 # Every name the extension defines; stubtest checks this list against the binary.
-__all__ = ["Engine", "invariants", "methods", "propagate_kepler", "simd_level", "LANES", "STATUS_NAMES", "CHECK_INTERVAL"]
+__all__ = [
+    "Engine",
+    "check_params",
+    "invariants",
+    "methods",
+    "propagate_kepler",
+    "simd_level",
+    "system_table",
+    "LANES",
+    "STATUS_NAMES",
+    "CHECK_INTERVAL",
+]
 
 LANES: int
 STATUS_NAMES: list[str]
 CHECK_INTERVAL: int
+
+# Parameters by name, in any order; None leaves out an optional one.
+_Params = list[tuple[str, float | None]]
+
+class _ParamFacts(TypedDict):
+    name: str
+    domain: Literal["positive", "non_negative", "finite"]
+    optional: bool
+
+class _SystemFacts(TypedDict):
+    dim: int
+    params: list[_ParamFacts]
+    conserved: list[str]
+    centre: bool
 
 @final
 class Engine:
     def __new__(
         cls,
         system: str,
-        params: list[tuple[str, float]],
+        params: _Params,
         y0: NDArray[np.float64],
         dt: float,
         method: str,
@@ -45,9 +70,11 @@ class Engine:
     def restore(self, data: NDArray[np.float64]) -> None: ...
 
 def invariants(
-    system: str, params: list[tuple[str, float]], y: NDArray[np.float64]
+    system: str, params: _Params, y: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
-def methods(system: str, params: list[tuple[str, float]]) -> list[str]: ...
+def methods(system: str, params: _Params) -> list[tuple[str, int | None, bool]]: ...
+def check_params(system: str, params: _Params) -> None: ...
+def system_table() -> dict[str, _SystemFacts]: ...
 def simd_level() -> str: ...
 def propagate_kepler(
     gm: float, y0: NDArray[np.float64], t: NDArray[np.float64]

@@ -28,7 +28,16 @@ _CALL_SECONDS = 0.25
 #: t is one more coordinate of the engine's state, after the system's own. `Simulation`
 #: appends t = 0 to every initial state and splits t off again, so `Simulation.t` and
 #: `Trajectory.t` have the batch shape (one time per orbit) for these methods.
-TIME_TRANSFORMED_METHODS = frozenset({"logh", "logh4"})
+def _time_transformed_methods() -> frozenset[str]:
+    """Every method the core's tables mark time-transformed, for any system."""
+    names: set[str] = set()
+    for system, facts in _core.system_table().items():
+        params = [(p["name"], None if p["optional"] else 1.0) for p in facts["params"]]
+        names.update(name for name, _, transformed in _core.methods(system, params) if transformed)
+    return frozenset(names)
+
+
+TIME_TRANSFORMED_METHODS = _time_transformed_methods()
 
 
 def _method(system: System, method: Any) -> str:

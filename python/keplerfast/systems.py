@@ -53,7 +53,7 @@ class System:
     @property
     def methods(self) -> list[str]:
         """The integration methods this system supports."""
-        return list(_core.methods(self._core_system, self._params()))
+        return [name for name, _, _ in _core.methods(self._core_system, self._params())]
 
 
 @dataclass(frozen=True)
@@ -81,10 +81,6 @@ class Kepler(System):
         if self.c is not None:
             object.__setattr__(self, "c", check.positive("c", self.c))
         object.__setattr__(self, "collision_radius", check.non_negative("collision_radius", self.collision_radius))
-
-    @property
-    def _core_system(self) -> str:
-        return self.name if self.c is None else "KeplerRelativistic"
 
     def angular_momentum(self, y: ArrayLike) -> FloatArray:
         """h = r × v, shape `(..., 3)`."""

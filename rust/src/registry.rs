@@ -1,171 +1,350 @@
-//! The systems by name, as the bindings build them from a name and its parameters.
-//! This is where a system meets the methods it supports.
+//! The systems by name. Each system registers once (a [`Registration`] in its own file,
+//! listed in [`SYSTEMS`]); the bindings, the parameter checks, the method lists and the
+//! tests all read their facts from there.
+
+use std::fmt;
 
 use crate::engine::{build, Engine, Settings};
-use crate::error::{invalid, Error};
-use crate::integrators::{self, compositions, Scheme, Splitting};
+use crate::error::{invalid, python_float, Error};
+use crate::integrators::{self, compositions, Scheme, EXACT};
 use crate::lanes::Block;
 use crate::systems::{
-    Kepler, KeplerLogH, KeplerParams, KeplerRelativistic, KeplerWisdomHolman, RadialKepler,
-    SimplePendulum, SphericalPendulum, SplitHamiltonian, TwoBody,
+    kepler, radial_kepler, simple_pendulum, spherical_pendulum, two_body, SplitHamiltonian,
 };
 
-/// Named parameters, as the Python layer passes them.
-pub type Params = [(String, f64)];
+/// Every system the core integrates, in the order users see them.
+pub static SYSTEMS: &[Registration] = &[
+    simple_pendulum::REGISTRATION,
+    spherical_pendulum::REGISTRATION,
+    radial_kepler::REGISTRATION,
+    kepler::REGISTRATION,
+    two_body::REGISTRATION,
+];
 
-fn param(params: &Params, name: &str) -> Result<f64, Error> {
-    params
-        .iter()
-        .find(|(k, _)| k == name)
-        .map(|(_, v)| *v)
-        .ok_or_else(|| invalid(format!("{name}: missing parameter")))
+/// The registration of the system called `name`.
+pub fn registration(name: &str) -> Result<&'static Registration, Error> {
+    SYSTEMS.iter().find(|r| r.name == name).ok_or_else(|| {
+        let names: Vec<_> = SYSTEMS.iter().map(|r| r.name).collect();
+        invalid(format!(
+            "system: unknown system {name:?}; the systems are {}",
+            names.join(", ")
+        ))
+    })
 }
 
-fn positive(params: &Params, name: &str) -> Result<f64, Error> {
-    let v = param(params, name)?;
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(invalid(format!(
-            "{name}: must be finite and positive, got {v}"
-        )))
+/// What a system is, as data.
+pub struct Registration {
+    pub name: &'static str,
+    /// In constructor order.
+    pub params: &'static [Param],
+    /// Values of a public state.
+    pub dim: usize,
+    /// The conserved quantities, named as the Python system's methods that compute them.
+    pub conserved: &'static [&'static str],
+    /// Whether the system has a singular centre an orbit can fall into.
+    pub centre: bool,
+    /// The system at parameter values that `check` accepted.
+    pub configure: fn(&Values) -> Box<dyn Configured>,
+}
+
+/// The set a parameter's values must lie in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Domain {
+    Positive,
+    NonNegative,
+    Finite,
+}
+
+impl Domain {
+    pub fn name(self) -> &'static str {
+        match self {
+            Domain::Positive => "positive",
+            Domain::NonNegative => "non_negative",
+            Domain::Finite => "finite",
+        }
+    }
+
+    pub fn contains(self, v: f64) -> bool {
+        v.is_finite()
+            && match self {
+                Domain::Positive => v > 0.0,
+                Domain::NonNegative => v >= 0.0,
+                Domain::Finite => true,
+            }
+    }
+
+    /// The one message for a value outside the domain.
+    fn refusal(self, name: &str, v: f64) -> Error {
+        let what = match self {
+            Domain::Positive => "finite and positive",
+            Domain::NonNegative => "finite and non-negative",
+            Domain::Finite => "finite",
+        };
+        invalid(format!("{name}: must be {what}, got {}", python_float(v)))
     }
 }
 
-fn non_negative(params: &Params, name: &str) -> Result<f64, Error> {
-    let v = param(params, name)?;
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(invalid(format!(
-            "{name}: must be finite and non-negative, got {v}"
-        )))
+/// A parameter of a system.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Param {
+    pub name: &'static str,
+    pub domain: Domain,
+    /// May be left out (None).
+    pub optional: bool,
+}
+
+impl Param {
+    pub const fn required(name: &'static str, domain: Domain) -> Param {
+        Param {
+            name,
+            domain,
+            optional: false,
+        }
+    }
+
+    pub const fn optional(name: &'static str, domain: Domain) -> Param {
+        Param {
+            name,
+            domain,
+            optional: true,
+        }
     }
 }
 
-fn finite(params: &Params, name: &str) -> Result<f64, Error> {
-    let v = param(params, name)?;
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(invalid(format!("{name}: must be finite, got {v}")))
-    }
-}
-
-/// A parameter that may be absent (the Python layer leaves out a `None`), positive if given.
-fn optional_positive(params: &Params, name: &str) -> Result<Option<f64>, Error> {
-    if params.iter().any(|(k, _)| k == name) {
-        positive(params, name).map(Some)
-    } else {
-        Ok(None)
-    }
-}
-
+/// Checked parameter values, in the registration's order (None: an optional one left out).
 #[derive(Clone, Debug, PartialEq)]
-pub enum SystemSpec {
-    Kepler(Kepler),
-    KeplerRelativistic(KeplerRelativistic),
-    SimplePendulum(SimplePendulum),
-    SphericalPendulum(SphericalPendulum),
-    RadialKepler(RadialKepler),
-    TwoBody(TwoBody),
+pub struct Values(Vec<Option<f64>>);
+
+impl Values {
+    /// A required parameter's value.
+    pub fn get(&self, i: usize) -> f64 {
+        self.0[i].unwrap_or(f64::NAN)
+    }
+
+    /// An optional parameter's value.
+    pub fn optional(&self, i: usize) -> Option<f64> {
+        self.0[i]
+    }
+}
+
+/// A parameter value as a caller gives it: a number, or None for an optional one.
+pub trait ParamValue: Copy {
+    fn value(self) -> Option<f64>;
+}
+
+impl ParamValue for f64 {
+    fn value(self) -> Option<f64> {
+        Some(self)
+    }
+}
+
+impl ParamValue for Option<f64> {
+    fn value(self) -> Option<f64> {
+        self
+    }
+}
+
+impl Registration {
+    /// The named values `given`, checked against the parameters' domains.
+    pub fn check<P: ParamValue>(&self, given: &[(String, P)]) -> Result<Values, Error> {
+        if let Some((name, _)) = given
+            .iter()
+            .find(|(k, _)| !self.params.iter().any(|p| p.name == k))
+        {
+            let names: Vec<_> = self.params.iter().map(|p| p.name).collect();
+            return Err(invalid(format!(
+                "{name}: not a parameter of {}; its parameters are {}",
+                self.name,
+                names.join(", ")
+            )));
+        }
+        let values = self
+            .params
+            .iter()
+            .map(|p| {
+                let mut named = given.iter().filter(|(k, _)| k == p.name);
+                let value = named.next().and_then(|(_, v)| v.value());
+                if named.next().is_some() {
+                    return Err(invalid(format!("{}: given twice", p.name)));
+                }
+                match value {
+                    None if p.optional => Ok(None),
+                    None => Err(invalid(format!("{}: missing parameter", p.name))),
+                    Some(v) if p.domain.contains(v) => Ok(Some(v)),
+                    Some(v) => Err(p.domain.refusal(p.name, v)),
+                }
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Values(values))
+    }
+}
+
+/// A split of a system's Hamiltonian into sub-flows the engine composes; a method
+/// composes one of them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Split {
+    /// H = T + V: drift of the kinetic energy, kick of the potential (every system).
+    KineticPotential,
+    /// H = H_Kepler + H_perturbation: exact Kepler drift (Wisdom–Holman).
+    KeplerPerturbation,
+    /// The logarithmic Hamiltonian in extended phase space: time-transformed.
+    LogH,
+}
+
+impl Split {
+    /// Whether `dt` is a step in a fictitious time, the physical time being one more
+    /// value of the state, after the system's own.
+    pub fn time_transformed(self) -> bool {
+        self == Split::LogH
+    }
+}
+
+/// A system at given parameter values: the splits it offers and their engines.
+pub trait Configured: Send + Sync {
+    /// The splits it offers with their methods, the kinetic/potential split first.
+    fn splits(&self) -> Vec<(Split, Vec<Scheme>)>;
+    /// An engine of the split for `y` (public states of the split, flattened).
+    fn engine(&self, split: Split, settings: Settings, y: &[f64])
+        -> Result<Box<dyn Engine>, Error>;
+    /// Energy `(n,)` and angular momentum `(n, 3)` of `n` public states.
+    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]);
+}
+
+/// Every kick/drift method, in the order users see them.
+pub fn kick_drift_schemes() -> Vec<Scheme> {
+    integrators::method_names()
+        .into_iter()
+        .filter_map(|name| integrators::scheme(name).ok())
+        .collect()
+}
+
+/// The methods of the Kepler splits of the Kepler problem (see `systems::kepler`);
+/// "kepler", the exact Kepler flow alone, ignores a relativistic perturbation, so it is
+/// offered only when there is none.
+pub fn kepler_splits(relativistic: bool) -> [(Split, Vec<Scheme>); 2] {
+    let wisdom_holman = compositions::kepler_splittings()
+        .into_iter()
+        .filter(|s| !relativistic || s.order != EXACT)
+        .map(Scheme::Splitting)
+        .collect();
+    let logh = compositions::logh_splittings()
+        .into_iter()
+        .map(Scheme::Splitting)
+        .collect();
+    [
+        (Split::KeplerPerturbation, wisdom_holman),
+        (Split::LogH, logh),
+    ]
+}
+
+/// A system with the kinetic/potential split alone, integrated as `S`.
+pub struct KickDrift<S, const N: usize>(pub S);
+
+impl<S: SplitHamiltonian<N>, const N: usize> Configured for KickDrift<S, N> {
+    fn splits(&self) -> Vec<(Split, Vec<Scheme>)> {
+        vec![(Split::KineticPotential, kick_drift_schemes())]
+    }
+
+    fn engine(
+        &self,
+        _split: Split,
+        settings: Settings,
+        y: &[f64],
+    ) -> Result<Box<dyn Engine>, Error> {
+        build(self.0.clone(), settings, y)
+    }
+
+    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
+        invariants_of(&self.0, y, energy, h)
+    }
+}
+
+/// Energy and angular momentum of public states of `S`, through the engine's formulas.
+pub fn invariants_of<S: SplitHamiltonian<N>, const N: usize>(
+    sys: &S,
+    y: &[f64],
+    energy: &mut [f64],
+    h: &mut [f64],
+) {
+    for (i, row) in y.chunks_exact(S::PUBLIC_DIM).enumerate() {
+        let b = Block::<N, 1>::from_states(&[sys.from_public(row)]);
+        energy[i] = sys.energy(&b.s)[0];
+        let l = sys.angular_momentum(&b.s);
+        for k in 0..3 {
+            h[3 * i + k] = l[k][0];
+        }
+    }
+}
+
+/// A method as users see it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MethodInfo {
+    pub name: &'static str,
+    /// The order of convergence; None for a method exact for the system.
+    pub order: Option<u32>,
+    pub time_transformed: bool,
+}
+
+/// A system by name, at checked parameter values.
+pub struct SystemSpec {
+    pub registration: &'static Registration,
+    pub values: Values,
+    configured: Box<dyn Configured>,
+}
+
+impl fmt::Debug for SystemSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SystemSpec")
+            .field("name", &self.registration.name)
+            .field("values", &self.values)
+            .finish()
+    }
 }
 
 impl SystemSpec {
-    pub fn parse(name: &str, params: &Params) -> Result<Self, Error> {
-        match name {
-            "Kepler" => Ok(SystemSpec::Kepler(Kepler(KeplerParams::new(
-                positive(params, "gm")?,
-                None,
-                non_negative(params, "collision_radius")?,
-            )))),
-            "KeplerRelativistic" => Ok(SystemSpec::KeplerRelativistic(KeplerRelativistic(
-                KeplerParams::new(
-                    positive(params, "gm")?,
-                    Some(positive(params, "c")?),
-                    non_negative(params, "collision_radius")?,
-                ),
-            ))),
-            "SimplePendulum" => Ok(SystemSpec::SimplePendulum(SimplePendulum::new(
-                positive(params, "length")?,
-                finite(params, "g")?,
-                positive(params, "mass")?,
-            ))),
-            "SphericalPendulum" => Ok(SystemSpec::SphericalPendulum(SphericalPendulum::new(
-                positive(params, "length")?,
-                finite(params, "g")?,
-                positive(params, "mass")?,
-            ))),
-            "RadialKepler" => Ok(SystemSpec::RadialKepler(RadialKepler::new(
-                positive(params, "gm")?,
-                optional_positive(params, "c")?,
-            ))),
-            "TwoBody" => Ok(SystemSpec::TwoBody(TwoBody {
-                m1: positive(params, "m1")?,
-                m2: positive(params, "m2")?,
-                g: positive(params, "G")?,
-                collision_radius: non_negative(params, "collision_radius")?,
-            })),
-            _ => Err(invalid(format!("system: unknown system {name:?}"))),
-        }
+    pub fn parse<P: ParamValue>(name: &str, params: &[(String, P)]) -> Result<Self, Error> {
+        let registration = registration(name)?;
+        let values = registration.check(params)?;
+        Ok(SystemSpec {
+            configured: (registration.configure)(&values),
+            registration,
+            values,
+        })
     }
 
     pub fn public_dim(&self) -> usize {
-        match self {
-            SystemSpec::Kepler(_) => <Kepler as SplitHamiltonian<6>>::PUBLIC_DIM,
-            SystemSpec::KeplerRelativistic(_) => {
-                <KeplerRelativistic as SplitHamiltonian<7>>::PUBLIC_DIM
-            }
-            SystemSpec::SimplePendulum(_) => <SimplePendulum as SplitHamiltonian<2>>::PUBLIC_DIM,
-            SystemSpec::SphericalPendulum(_) => {
-                <SphericalPendulum as SplitHamiltonian<7>>::PUBLIC_DIM
-            }
-            SystemSpec::RadialKepler(_) => <RadialKepler as SplitHamiltonian<4>>::PUBLIC_DIM,
-            SystemSpec::TwoBody(_) => <TwoBody as SplitHamiltonian<12>>::PUBLIC_DIM,
-        }
+        self.registration.dim
+    }
+
+    pub fn method_infos(&self) -> Vec<MethodInfo> {
+        self.configured
+            .splits()
+            .into_iter()
+            .flat_map(|(split, schemes)| {
+                schemes.into_iter().map(move |s| MethodInfo {
+                    name: s.name(),
+                    order: (s.order() != EXACT).then_some(s.order()),
+                    time_transformed: split.time_transformed(),
+                })
+            })
+            .collect()
     }
 
     pub fn methods(&self) -> Vec<&'static str> {
-        let mut names = integrators::method_names();
-        names.extend(self.kepler_split_methods().iter().map(|(_, s)| s.name));
-        names
-    }
-
-    /// (gm, c, collision_radius) of the Kepler systems, which have splits of their own.
-    fn kepler_params(&self) -> Option<(f64, Option<f64>, f64)> {
-        match self {
-            SystemSpec::Kepler(k) => Some((k.gm, None, k.collision_radius)),
-            SystemSpec::KeplerRelativistic(k) => Some((k.gm, k.c, k.collision_radius)),
-            _ => None,
-        }
-    }
-
-    /// The methods of the splits only the Kepler systems have.
-    fn kepler_split_methods(&self) -> Vec<(Split, Splitting)> {
-        let Some((_, c, _)) = self.kepler_params() else {
-            return Vec::new();
-        };
-        let wisdom_holman = compositions::kepler_splittings()
-            .into_iter()
-            // The Kepler flow alone ignores the perturbation: it integrates only the
-            // Newtonian problem (exactly).
-            .filter(|s| c.is_none() || s.name != "kepler")
-            .map(|s| (Split::KeplerPerturbation, s));
-        let logh = compositions::logh_splittings()
-            .into_iter()
-            .map(|s| (Split::LogH, s));
-        wisdom_holman.chain(logh).collect()
+        self.method_infos().into_iter().map(|m| m.name).collect()
     }
 
     /// The split a method integrates, and its scheme.
     fn split_and_scheme(&self, method: &str) -> Result<(Split, Scheme), Error> {
-        if let Ok(scheme) = integrators::scheme(method) {
-            return Ok((Split::KineticPotential, scheme));
-        }
-        self.kepler_split_methods()
+        self.configured
+            .splits()
             .into_iter()
-            .find(|(_, s)| s.name == method)
-            .map(|(split, s)| (split, Scheme::Splitting(s)))
+            .find_map(|(split, schemes)| {
+                schemes
+                    .into_iter()
+                    .find(|s| s.name() == method)
+                    .map(|s| (split, s))
+            })
             .ok_or_else(|| {
                 invalid(format!(
                     "method: unknown method {method:?}; valid methods are {}",
@@ -175,15 +354,15 @@ impl SystemSpec {
     }
 
     /// Values per state the engine of `method` takes and returns: the public dim, plus
-    /// the physical time for a time-transformed method (see `KeplerLogH`).
+    /// the physical time for a time-transformed method.
     pub fn state_dim(&self, method: &str) -> usize {
-        match self.split_and_scheme(method) {
-            Ok((Split::LogH, _)) => <KeplerLogH as SplitHamiltonian<9>>::PUBLIC_DIM,
-            _ => self.public_dim(),
-        }
+        let extra = self
+            .split_and_scheme(method)
+            .is_ok_and(|(split, _)| split.time_transformed());
+        self.public_dim() + usize::from(extra)
     }
 
-    /// An engine for `y` (`n` public states, flattened).
+    /// An engine for `y` (`n` states of `state_dim(method)` values, flattened).
     pub fn engine(
         &self,
         method: &str,
@@ -199,65 +378,94 @@ impl SystemSpec {
             compensated,
             monitor,
         };
-        match (split, self.kepler_params()) {
-            (Split::KeplerPerturbation, Some((gm, c, radius))) => {
-                return build(
-                    KeplerWisdomHolman(KeplerParams::new(gm, c, radius)),
-                    settings,
-                    y,
-                )
-            }
-            (Split::LogH, Some((gm, c, radius))) => {
-                return build(KeplerLogH(KeplerParams::new(gm, c, radius)), settings, y)
-            }
-            _ => {}
-        }
-        match self {
-            SystemSpec::Kepler(k) => build(*k, settings, y),
-            SystemSpec::KeplerRelativistic(k) => build(*k, settings, y),
-            SystemSpec::SimplePendulum(p) => build(*p, settings, y),
-            SystemSpec::SphericalPendulum(p) => build(*p, settings, y),
-            SystemSpec::RadialKepler(k) => build(*k, settings, y),
-            SystemSpec::TwoBody(t) => build(*t, settings, y),
-        }
+        self.configured.engine(split, settings, y)
     }
 
     /// Energy `(n,)` and angular momentum `(n, 3)` of `n` public states.
     pub fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
-        match self {
-            SystemSpec::Kepler(k) => invariants_of(k, y, energy, h),
-            SystemSpec::KeplerRelativistic(k) => invariants_of(k, y, energy, h),
-            SystemSpec::SimplePendulum(p) => invariants_of(p, y, energy, h),
-            SystemSpec::SphericalPendulum(p) => invariants_of(p, y, energy, h),
-            SystemSpec::RadialKepler(k) => invariants_of(k, y, energy, h),
-            SystemSpec::TwoBody(t) => invariants_of(t, y, energy, h),
-        }
+        self.configured.invariants(y, energy, h)
     }
 }
 
-/// Which split of the Hamiltonian a method composes; the method name selects it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Split {
-    /// H = T + V: drift of the kinetic energy, kick of the potential (every system).
-    KineticPotential,
-    /// H = H_Kepler + H_perturbation: exact Kepler drift (`KeplerWisdomHolman`).
-    KeplerPerturbation,
-    /// The logarithmic Hamiltonian in extended phase space (`KeplerLogH`).
-    LogH,
+/// Checks `params` against the system's domains, with the one copy of the messages.
+pub fn check_params<P: ParamValue>(system: &str, params: &[(String, P)]) -> Result<(), Error> {
+    registration(system)?.check(params).map(|_| ())
 }
 
-fn invariants_of<S: SplitHamiltonian<N>, const N: usize>(
-    sys: &S,
-    y: &[f64],
-    energy: &mut [f64],
-    h: &mut [f64],
-) {
-    for (i, row) in y.chunks_exact(S::PUBLIC_DIM).enumerate() {
-        let b = Block::<N, 1>::from_states(&[sys.from_public(row)]);
-        energy[i] = sys.energy(&b.s)[0];
-        let l = sys.angular_momentum(&b.s);
-        for k in 0..3 {
-            h[3 * i + k] = l[k][0];
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Parameters every system accepts, from its registration: 1.5 for each.
+    fn ordinary(r: &Registration) -> Vec<(String, f64)> {
+        r.params.iter().map(|p| (p.name.to_string(), 1.5)).collect()
+    }
+
+    #[test]
+    fn every_method_of_every_system_builds_an_engine_of_its_state_dim() {
+        for r in SYSTEMS {
+            for c in [None, Some(3.0)] {
+                let mut params = ordinary(r);
+                if !r.params.iter().any(|p| p.name == "c") {
+                    if c.is_some() {
+                        continue;
+                    }
+                } else {
+                    params.retain(|(k, _)| k != "c");
+                    params.extend(c.map(|c| ("c".to_string(), c)));
+                }
+                let spec = SystemSpec::parse(r.name, &params).unwrap();
+                for m in spec.method_infos() {
+                    let dim = spec.state_dim(m.name);
+                    assert_eq!(dim, r.dim + usize::from(m.time_transformed), "{}", m.name);
+                    let y: Vec<f64> = (0..2 * dim).map(|k| 0.4 + 0.1 * k as f64).collect();
+                    let e = spec.engine(m.name, 1e-3, true, false, &y).unwrap();
+                    assert_eq!((e.public_dim(), e.len()), (dim, 2), "{} {}", r.name, m.name);
+                }
+            }
         }
+    }
+
+    #[test]
+    fn domains_refuse_with_one_message() {
+        let r = registration("Kepler").unwrap();
+        let check = |gm: f64| {
+            r.check(&[
+                ("gm".to_string(), gm),
+                ("collision_radius".to_string(), 0.0),
+            ])
+            .map(|_| ())
+        };
+        assert_eq!(check(1.0), Ok(()));
+        assert_eq!(
+            check(-1.0),
+            Err(invalid("gm: must be finite and positive, got -1.0"))
+        );
+        assert!(r.check(&[("gm".to_string(), 1.0)]).is_err(), "missing");
+        assert!(r
+            .check(&[
+                ("gm".to_string(), 1.0),
+                ("collision_radius".to_string(), 0.0),
+                ("mass".to_string(), 1.0)
+            ])
+            .is_err());
+        let relativistic = SystemSpec::parse(
+            "Kepler",
+            &[
+                ("gm".to_string(), Some(1.0)),
+                ("c".to_string(), Some(2.0)),
+                ("collision_radius".to_string(), Some(0.0)),
+            ],
+        )
+        .unwrap();
+        assert!(!relativistic.methods().contains(&"kepler"));
+    }
+
+    #[test]
+    fn every_kick_drift_method_has_a_scheme() {
+        assert_eq!(
+            kick_drift_schemes().len(),
+            integrators::method_names().len()
+        );
     }
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use keplerfast::analytic::universal::{lagrange_coefficients, propagate, SolverError};
 use keplerfast::engine::Engine;
-use keplerfast::registry::SystemSpec;
+use keplerfast::registry::{Registration, SystemSpec, SYSTEMS};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
@@ -42,14 +42,10 @@ fn within<T: Send + 'static>(
 /// Engines the fuzzer got built (a fuzzer that builds none tests nothing).
 static BUILT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-const SYSTEMS: &[(&str, &[&str])] = &[
-    ("Kepler", &["gm", "collision_radius"]),
-    ("KeplerRelativistic", &["gm", "c", "collision_radius"]),
-    ("SimplePendulum", &["length", "g", "mass"]),
-    ("SphericalPendulum", &["length", "g", "mass"]),
-    ("RadialKepler", &["gm", "c"]),
-    ("TwoBody", &["m1", "m2", "G", "collision_radius"]),
-];
+/// The parameter names of a registered system, in constructor order.
+fn param_names(r: &Registration) -> Vec<&'static str> {
+    r.params.iter().map(|p| p.name).collect()
+}
 
 /// Floats a fuzzer should try: ordinary ones, the IEEE specials, the extremes.
 fn hostile_f64() -> impl Strategy<Value = f64> + Clone {
@@ -103,9 +99,9 @@ struct Run {
 fn runs() -> impl Strategy<Value = Run> {
     (0..SYSTEMS.len())
         .prop_flat_map(|system| {
-            let (_, names) = SYSTEMS[system];
-            let params = names
-                .iter()
+            let registration = &SYSTEMS[system];
+            let params = param_names(registration)
+                .into_iter()
                 .map(|n| {
                     // Sometimes drop a parameter, sometimes misname it.
                     prop_oneof![
@@ -115,7 +111,7 @@ fn runs() -> impl Strategy<Value = Run> {
                     ]
                 })
                 .collect::<Vec<_>>();
-            let dim = [6usize, 6, 2, 4, 4, 12][system];
+            let dim = registration.dim;
             let regular = move |n: usize| prop::collection::vec(-3.0f64..3.0, n * dim);
             let y = prop_oneof![
                 // Regular states, sometimes near the singularities or with huge values.
@@ -158,20 +154,20 @@ fn runs() -> impl Strategy<Value = Run> {
 
 /// Builds and advances the engine of `run`; returns what the checks below need.
 fn exercise(run: Run) -> Result<(), String> {
-    let (name, _) = SYSTEMS[run.system];
+    let registration = &SYSTEMS[run.system];
+    let name = registration.name;
     let spec = match SystemSpec::parse(name, &run.params) {
         Ok(s) => s,
         Err(_) => return Ok(()),
     };
-    // A parsed system has every parameter in its domain.
+    // A parsed system has every parameter a parameter of it, and in its domain.
     for (k, v) in &run.params {
-        if ["gm", "c", "length", "mass", "m1", "m2", "G"].contains(&k.as_str())
-            && !(v.is_finite() && *v > 0.0)
-        {
-            return Err(format!("{name}: accepted {k} = {v}"));
-        }
-        if k == "g" && !v.is_finite() {
-            return Err(format!("{name}: accepted g = {v}"));
+        match registration.params.iter().find(|p| p.name == k) {
+            None => return Err(format!("{name}: accepted a parameter {k}")),
+            Some(p) if !p.domain.contains(*v) => {
+                return Err(format!("{name}: accepted {k} = {v} ({:?})", p.domain))
+            }
+            Some(_) => {}
         }
     }
     let method = match &run.method {
@@ -347,9 +343,13 @@ proptest! {
 
     #[test]
     fn systems_parse_or_refuse(system in 0..SYSTEMS.len(), values in prop::collection::vec(hostile_f64(), 4)) {
-        let (name, names) = SYSTEMS[system];
-        let params: Vec<(String, f64)> = names.iter().zip(values).map(|(n, v)| (n.to_string(), v)).collect();
-        if let Ok(spec) = SystemSpec::parse(name, &params) {
+        let registration = &SYSTEMS[system];
+        let params: Vec<(String, f64)> = param_names(registration).iter().zip(values).map(|(n, v)| (n.to_string(), v)).collect();
+        let parsed = SystemSpec::parse(registration.name, &params);
+        // Refused exactly when a value is outside its domain.
+        let in_domains = registration.params.iter().zip(&params).all(|(p, (_, v))| p.domain.contains(*v));
+        prop_assert_eq!(parsed.is_ok(), in_domains, "{:?}", params);
+        if let Ok(spec) = parsed {
             // Its invariants of regular states are computable, without a panic.
             let dim = spec.public_dim();
             let y: Vec<f64> = (0..3 * dim).map(|k| 0.3 + 0.1 * k as f64).collect();
@@ -361,7 +361,7 @@ proptest! {
 
     #[test]
     fn unknown_systems_are_refused(name in "[A-Za-z]{0,20}") {
-        prop_assume!(!SYSTEMS.iter().any(|(n, _)| *n == name));
+        prop_assume!(!SYSTEMS.iter().any(|r| r.name == name));
         prop_assert!(SystemSpec::parse(&name, &[("gm".into(), 1.0)]).is_err());
     }
 }

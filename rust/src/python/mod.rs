@@ -9,10 +9,14 @@ use numpy::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::engine::{self, Engine};
 use crate::error::Error;
-use crate::registry::SystemSpec;
+use crate::registry::{self, SystemSpec};
+
+/// Parameters as Python passes them, by name; None leaves an optional one out.
+type Params = Vec<(String, Option<f64>)>;
 
 fn to_py_err(e: Error) -> PyErr {
     match e {
@@ -35,7 +39,7 @@ fn zeroed(len: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
     }
 }
 
-fn spec(system: &str, params: Vec<(String, f64)>) -> PyResult<SystemSpec> {
+fn spec(system: &str, params: Params) -> PyResult<SystemSpec> {
     SystemSpec::parse(system, &params).map_err(to_py_err)
 }
 
@@ -56,7 +60,7 @@ impl PyEngine {
     fn new(
         py: Python<'_>,
         system: &str,
-        params: Vec<(String, f64)>,
+        params: Params,
         y0: PyReadonlyArray2<'_, f64>,
         dt: f64,
         method: &str,
@@ -165,7 +169,7 @@ impl PyEngine {
 fn invariants<'py>(
     py: Python<'py>,
     system: &str,
-    params: Vec<(String, f64)>,
+    params: Params,
     y: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
     let spec = spec(system, params)?;
@@ -213,10 +217,48 @@ fn propagate_kepler<'py>(
     Ok((PyArray1::from_vec(py, out).reshape([n, k, 6])?, failed))
 }
 
-/// The methods a system supports.
+/// The methods a system supports at these parameters, in the order users see them:
+/// (name, order or None when exact for the system, time-transformed).
 #[pyfunction]
-fn methods(system: &str, params: Vec<(String, f64)>) -> PyResult<Vec<&'static str>> {
-    Ok(spec(system, params)?.methods())
+fn methods(system: &str, params: Params) -> PyResult<Vec<(&'static str, Option<u32>, bool)>> {
+    Ok(spec(system, params)?
+        .method_infos()
+        .into_iter()
+        .map(|m| (m.name, m.order, m.time_transformed))
+        .collect())
+}
+
+/// Raises ValueError, with the one copy of the message, unless every parameter is in
+/// its domain (and every required one is given).
+#[pyfunction]
+fn check_params(system: &str, params: Params) -> PyResult<()> {
+    registry::check_params(system, &params).map_err(to_py_err)
+}
+
+/// Every system's facts, keyed by the core's system name.
+#[pyfunction]
+fn system_table(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let table = PyDict::new(py);
+    for r in registry::SYSTEMS {
+        let params = r
+            .params
+            .iter()
+            .map(|p| {
+                let d = PyDict::new(py);
+                d.set_item("name", p.name)?;
+                d.set_item("domain", p.domain.name())?;
+                d.set_item("optional", p.optional)?;
+                Ok(d)
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        let facts = PyDict::new(py);
+        facts.set_item("dim", r.dim)?;
+        facts.set_item("params", params)?;
+        facts.set_item("conserved", r.conserved.to_vec())?;
+        facts.set_item("centre", r.centre)?;
+        table.set_item(r.name, facts)?;
+    }
+    Ok(table)
 }
 
 /// The vector instruction set the kernels run with on this CPU.
@@ -234,6 +276,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEngine>()?;
     m.add_function(wrap_pyfunction!(invariants, m)?)?;
     m.add_function(wrap_pyfunction!(methods, m)?)?;
+    m.add_function(wrap_pyfunction!(check_params, m)?)?;
+    m.add_function(wrap_pyfunction!(system_table, m)?)?;
     m.add_function(wrap_pyfunction!(propagate_kepler, m)?)?;
     m.add_function(wrap_pyfunction!(simd_level, m)?)?;
     m.add("LANES", engine::LANES)?;

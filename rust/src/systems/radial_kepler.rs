@@ -10,6 +10,7 @@
 
 use super::{non_finite, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::registry::{Domain, KickDrift, Param, Registration};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RadialKepler {
@@ -37,6 +38,18 @@ impl RadialKepler {
         (r_ddot, h * inv_r2)
     }
 }
+
+pub const REGISTRATION: Registration = Registration {
+    name: "RadialKepler",
+    params: &[
+        Param::required("gm", Domain::Positive),
+        Param::optional("c", Domain::Positive),
+    ],
+    dim: <RadialKepler as SplitHamiltonian<4>>::PUBLIC_DIM,
+    conserved: &["energy", "angular_momentum"],
+    centre: true,
+    configure: |v| Box::new(KickDrift(RadialKepler::new(v.get(0), v.optional(1)))),
+};
 
 impl SplitHamiltonian<4> for RadialKepler {
     const PUBLIC_DIM: usize = 4;

@@ -3,6 +3,7 @@
 
 use super::{non_finite, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::registry::{Domain, KickDrift, Param, Registration};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimplePendulum {
@@ -17,6 +18,19 @@ impl SimplePendulum {
         SimplePendulum { length, g, mass }
     }
 }
+
+pub const REGISTRATION: Registration = Registration {
+    name: "SimplePendulum",
+    params: &[
+        Param::required("length", Domain::Positive),
+        Param::required("g", Domain::Finite),
+        Param::required("mass", Domain::Positive),
+    ],
+    dim: <SimplePendulum as SplitHamiltonian<2>>::PUBLIC_DIM,
+    conserved: &["energy"],
+    centre: false,
+    configure: |v| Box::new(KickDrift(SimplePendulum::new(v.get(0), v.get(1), v.get(2)))),
+};
 
 impl SplitHamiltonian<2> for SimplePendulum {
     const PUBLIC_DIM: usize = 2;

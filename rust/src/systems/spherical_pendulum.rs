@@ -17,6 +17,7 @@ use std::f64::consts::{PI, TAU};
 
 use super::{non_finite, Fault, SplitHamiltonian};
 use crate::lanes::{Block, Lanes, Update};
+use crate::registry::{Domain, KickDrift, Param, Registration};
 
 /// Slot of the accumulated azimuth.
 const PHI: usize = 6;
@@ -52,6 +53,25 @@ fn wrap(d: f64) -> f64 {
         d
     }
 }
+
+pub const REGISTRATION: Registration = Registration {
+    name: "SphericalPendulum",
+    params: &[
+        Param::required("length", Domain::Positive),
+        Param::required("g", Domain::Finite),
+        Param::required("mass", Domain::Positive),
+    ],
+    dim: <SphericalPendulum as SplitHamiltonian<7>>::PUBLIC_DIM,
+    conserved: &["energy", "p_phi"],
+    centre: false,
+    configure: |v| {
+        Box::new(KickDrift(SphericalPendulum::new(
+            v.get(0),
+            v.get(1),
+            v.get(2),
+        )))
+    },
+};
 
 impl SplitHamiltonian<7> for SphericalPendulum {
     const PUBLIC_DIM: usize = 4;

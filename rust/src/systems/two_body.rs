@@ -7,6 +7,7 @@
 use super::kepler::{cross, radial, reversed};
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::registry::{Domain, KickDrift, Param, Registration};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TwoBody {
@@ -35,6 +36,27 @@ fn separation2<const L: usize>(s: &[Lanes<L>; 12], l: usize) -> [f64; 4] {
     let d = [s[0][l] - s[3][l], s[1][l] - s[4][l], s[2][l] - s[5][l]];
     [d[0], d[1], d[2], d[0] * d[0] + d[1] * d[1] + d[2] * d[2]]
 }
+
+pub const REGISTRATION: Registration = Registration {
+    name: "TwoBody",
+    params: &[
+        Param::required("m1", Domain::Positive),
+        Param::required("m2", Domain::Positive),
+        Param::required("G", Domain::Positive),
+        Param::required("collision_radius", Domain::NonNegative),
+    ],
+    dim: <TwoBody as SplitHamiltonian<12>>::PUBLIC_DIM,
+    conserved: &["energy", "momentum", "angular_momentum"],
+    centre: true,
+    configure: |v| {
+        Box::new(KickDrift(TwoBody {
+            m1: v.get(0),
+            m2: v.get(1),
+            g: v.get(2),
+            collision_radius: v.get(3),
+        }))
+    },
+};
 
 impl SplitHamiltonian<12> for TwoBody {
     const PUBLIC_DIM: usize = 12;

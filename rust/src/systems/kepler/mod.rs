@@ -19,8 +19,59 @@ pub mod wisdom_holman;
 
 use std::ops::Deref;
 
-use super::{separation_fault, Fault};
+use super::{separation_fault, Fault, SplitHamiltonian};
+use crate::engine::{build, Engine, Settings};
+use crate::error::Error;
+use crate::integrators::Scheme;
 use crate::lanes::Lanes;
+use crate::registry::{
+    invariants_of, kepler_splits, kick_drift_schemes, Configured, Domain, Param, Registration,
+    Split,
+};
+
+/// One public system, "Kepler"; its parameters choose the form of each split.
+pub const REGISTRATION: Registration = Registration {
+    name: "Kepler",
+    params: &[
+        Param::required("gm", Domain::Positive),
+        Param::optional("c", Domain::Positive),
+        Param::required("collision_radius", Domain::NonNegative),
+    ],
+    dim: <Kepler as SplitHamiltonian<6>>::PUBLIC_DIM,
+    conserved: &["energy", "angular_momentum"],
+    centre: true,
+    configure: |v| Box::new(KeplerParams::new(v.get(0), v.optional(1), v.get(2))),
+};
+
+impl Configured for KeplerParams {
+    fn splits(&self) -> Vec<(Split, Vec<Scheme>)> {
+        let mut splits = vec![(Split::KineticPotential, kick_drift_schemes())];
+        splits.extend(kepler_splits(self.c.is_some()));
+        splits
+    }
+
+    fn engine(
+        &self,
+        split: Split,
+        settings: Settings,
+        y: &[f64],
+    ) -> Result<Box<dyn Engine>, Error> {
+        match (split, self.c) {
+            // The Newtonian form is free of the relativistic multiply on its hot path.
+            (Split::KineticPotential, None) => build(Kepler(*self), settings, y),
+            (Split::KineticPotential, Some(_)) => build(KeplerRelativistic(*self), settings, y),
+            (Split::KeplerPerturbation, _) => build(KeplerWisdomHolman(*self), settings, y),
+            (Split::LogH, _) => build(KeplerLogH(*self), settings, y),
+        }
+    }
+
+    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
+        match self.c {
+            None => invariants_of(&Kepler(*self), y, energy, h),
+            Some(_) => invariants_of(&KeplerRelativistic(*self), y, energy, h),
+        }
+    }
+}
 
 /// The parameters of a Kepler problem, whatever form integrates it.
 #[derive(Clone, Copy, Debug, PartialEq)]
