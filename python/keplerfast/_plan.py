@@ -84,7 +84,7 @@ class Setup:
     def build(self, flat: NDArray[np.float64]) -> Any:
         """The core's engine for the states `flat` `(n, engine_dim)`, checked already."""
         return _core.Engine(
-            self.system._core_system, self.system._params(), flat, self.dt, self.method, self.compensated, self.monitor
+            self.system.name, self.system._params(), flat, self.dt, self.method, self.compensated, self.monitor
         )
 
 
