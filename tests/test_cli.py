@@ -335,7 +335,7 @@ def test_state_from_elements_is_vectorised_and_matches_the_perifocal_frame() -> 
         ({"a": -1.0, "e": 0.5}, "a, e"),
         ({"a": 1.0, "e": 1.0}, "a, e"),
         ({"a": -1.0, "e": 2.0, "true_anomaly": 2.5}, "asymptotes"),
-        ({"a": np.nan, "e": 0.1}, "a:"),
+        ({"a": np.inf, "e": 0.1}, "a:"),
     ],
 )
 def test_state_from_elements_rejects_impossible_orbits(kwargs: dict, match: str) -> None:

@@ -1,4 +1,4 @@
-"""Concurrency (issue 7, part 5): calls from several Python threads at once are safe
+"""Concurrency: calls from several Python threads at once are safe
 and give the serial results bit for bit; one Simulation stepped from two threads works
 or raises a clear error; systems are immutable and picklable; a process forked after a
 parallel call does not deadlock. Every wait has a timeout, so a deadlock fails a test

@@ -1,4 +1,4 @@
-"""Isolated failures (issue 7, part 2): an orbit that becomes singular mid-run — a
+"""Isolated failures: an orbit that becomes singular mid-run — a
 collision, an overflow to inf, a NaN — stops at its last finite state with its
 `status` and `stop_step`, and every other orbit of the batch finishes and equals its
 solo run bit for bit, for every method of every system."""

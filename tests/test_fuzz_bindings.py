@@ -1,4 +1,4 @@
-"""No panic, abort or segfault reaches Python (issue 7, part 3). Hypothesis throws odd
+"""No panic, abort or segfault reaches Python. Hypothesis throws odd
 dtypes, shapes, memory layouts and values at every entry point: each call either
 returns the right result — real input that is not float64 or not C-contiguous is
 converted, as numpy users expect, and must give exactly the float64 C-contiguous
@@ -11,14 +11,14 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import keplerfast as kf
 from _reliability import systems
 
 CASES = systems(integrable=True)
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+FUZZ = settings(max_examples=40, deadline=None)
 OK_ERRORS = (TypeError, ValueError)
 
 # ------------------------------------------------------------------------------------
@@ -375,9 +375,8 @@ def test_propagate_kepler_time_layouts(t_hostile) -> None:
     base = t_hostile.draw(st.lists(st.floats(-50, 50), min_size=1, max_size=5).map(np.array))
     hostile, canonical = relayout(t_hostile.draw, base[None, :])
     y0 = np.array([1.0, 0, 0, 0, 1.1, 0.1])
-    check_call(lambda t: kf.propagate_kepler(1.0, y0, np.asarray(t).reshape(-1) if not isinstance(t, (list, tuple))
-                                             else np.asarray(t).reshape(-1)),
-               hostile, canonical, refuse=canonical is None)
+    check_call(lambda t: kf.propagate_kepler(1.0, y0, np.asarray(t).reshape(-1)), hostile, canonical,
+               refuse=canonical is None)
 
 
 @FUZZ

@@ -495,6 +495,7 @@ def test_infinite_data_is_still_refused(call: Any, value: float) -> None:
 # =====================================================================================
 
 
+# monkeypatch is function-scoped, but every example sets both values it patches afresh.
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     calls=st.lists(st.integers(0, 700), min_size=1, max_size=6),

@@ -1,4 +1,4 @@
-"""The engine's contract as API.md states it: conservation, reversibility, backward
+"""The engine's contract: conservation, reversibility, backward
 integration, saving, batch = solo bit for bit, Simulation = integrate."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Long-horizon accuracy (issue 5): the exact Kepler drift ("kepler"), Wisdom–Holman
+"""Long-horizon accuracy: the exact Kepler drift ("kepler"), Wisdom–Holman
 ("wh", "wh4", "wh6") and the time-transformed leapfrog ("logh", "logh4"), each checked
 against an exact reference: the universal-variable solution (`kf.propagate_kepler`) or,
 with the relativistic term, a kahanli8 run at a step small enough to be exact to
@@ -163,7 +163,7 @@ def test_newtonian_wisdom_holman_is_the_exact_flow() -> None:
 
 
 def test_mercury_perihelion_advance() -> None:
-    """43″ per century from the seed's relativistic term, SI units, wh at 300 steps per
+    """43″ per century from the first post-Newtonian term, SI units, wh at 300 steps per
     orbit. The eccentricity vector is compared at the start and after a whole number of
     (Newtonian) periods, where its short-period oscillation cancels."""
     gm, a, e, c = 1.32712440018e20, 5.7909e10, 0.2056, 299792458.0

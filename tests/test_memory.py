@@ -1,4 +1,4 @@
-"""Memory (issue 7, part 4): the output size is checked before anything is allocated;
+"""Memory: the output size is checked before anything is allocated;
 inputs are never modified in place; outputs never alias inputs (nor each other), so a
 user who writes into a result cannot corrupt an input, a Simulation or another field."""
 

@@ -1,4 +1,4 @@
-"""The seed's pendulums from integrated trajectories: the simple pendulum's exact period
+"""The simple and spherical pendulums from integrated trajectories: the simple pendulum's exact period
 (complete elliptic integral) and its small-angle limit, and the spherical pendulum's
 conserved p_φ, its conical motion, and its regular passage through and near the pole."""
 

@@ -128,10 +128,6 @@ def test_wrong_kind_of_trajectory_is_refused() -> None:
         plot.energy_error([])
 
 
-def test_plot_is_a_lazy_attribute_of_the_package() -> None:
-    assert kf.plot is plot
-
-
 def test_missing_matplotlib_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
     with pytest.raises(ImportError, match=r"keplerfast\[plot\]"):

@@ -1,4 +1,4 @@
-"""The seed's results for the Kepler problem, read off integrated orbits: motion in a
+"""The classic results for the Kepler problem, read off integrated orbits: motion in a
 plane, the orbit equation r = ℓ/(1 + e cos φ), Kepler's three laws, the effective
 potential's circular orbit, and the relativistic perihelion advance."""
 
@@ -60,7 +60,7 @@ def test_the_integrated_orbit_obeys_the_orbit_equation() -> None:
     phi = np.arctan2(xy[:, 1], xy[:, 0]) - np.arctan2(py, px)
     r = np.linalg.norm(traj.y[:, :3], axis=-1)
     np.testing.assert_allclose(r, kf.orbit_radius(el.ell, el.e, phi), rtol=1e-10)
-    # ℓ = h²/GM is where the orbit crosses φ = ±π/2, as the seed defines it.
+    # ℓ = h²/GM is where the orbit crosses φ = ±π/2, by its definition.
     assert el.ell == pytest.approx(np.linalg.norm(np.cross(y0[:3], y0[3:])) ** 2 / GM, rel=1e-14)
 
 
@@ -188,7 +188,7 @@ def test_relativistic_energy_and_angular_momentum_are_conserved() -> None:
     traj = kf.integrate(kr, y0, 1e-3, 20_000, save_every=100, monitor=True)
     assert traj.max_energy_error < 1e-10
     assert traj.max_angular_momentum_error < 1e-13
-    # The energy is the seed's, with the orbit's h from its initial state.
+    # The energy of the relativistic effective potential, with the orbit's h from its initial state.
     r, v2 = np.linalg.norm(y0[:3]), y0[3:] @ y0[3:]
     h2 = np.sum(np.cross(y0[:3], y0[3:]) ** 2)
     assert kr.energy(y0) == pytest.approx(0.5 * v2 - GM / r - GM * h2 / (20.0**2 * r**3), rel=1e-15)

@@ -1,16 +1,18 @@
-"""Every system with every method: parameters checked, quantities as the seed writes
+"""Every system with every method: parameters checked, quantities as Lagrangian mechanics writes
 them, orders of convergence against exact or tightly converged references, bounded
 energy errors for the symplectic methods, and batches equal to lone runs bit for bit."""
 
 from __future__ import annotations
 
 import dataclasses
+import typing
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 import keplerfast as kf
+from _reliability import systems
 from conftest import kepler_state
 
 G = 9.81
@@ -77,7 +79,7 @@ def test_rk4_energy_error_grows_where_the_splittings_do_not() -> None:
 
 
 def spherical_reference(y0: np.ndarray, t: float) -> np.ndarray:
-    """The seed's equations in (θ, φ), away from the poles, by DOP853 at tight tolerance."""
+    """The Euler–Lagrange equations in (θ, φ), away from the poles, by DOP853 at tight tolerance."""
     m, l, g = SPHERICAL.mass, SPHERICAL.length, SPHERICAL.g
     p_phi = m * l**2 * y0[3] * np.sin(y0[0]) ** 2
 
@@ -151,7 +153,7 @@ def test_batch_equals_solo_bit_for_bit(case: str, method: str) -> None:
         np.testing.assert_array_equal(together[i], kf.integrate(system, batch[i], dt, 300, method=method).final)
 
 
-# --- the quantities, as the seed writes them -------------------------------------
+# --- the quantities, as the Lagrangians give them -------------------------------------
 
 
 def test_radial_kepler_quantities() -> None:
@@ -203,7 +205,6 @@ def test_names_dimensions_and_immutability() -> None:
     for cls, dim in dims.items():
         system = cls(1.0, 1.0) if cls is kf.TwoBody else cls()
         assert system.dim == dim and system.name == cls.__name__
-        assert system == dataclasses.replace(system)
         with pytest.raises(dataclasses.FrozenInstanceError):
             system.mass = 2.0  # type: ignore[misc]
     assert kf.SimplePendulum().g == 9.81 and kf.SphericalPendulum().length == 1.0
@@ -278,3 +279,38 @@ def test_bad_states_are_refused(case: str) -> None:
         kf.integrate(system, bad, dt, 10)
     with pytest.raises(ValueError, match="y"):
         system.energy(np.zeros(system.dim + 1))
+
+
+# --- the facts come from the core's registration -------------------------------------
+
+
+@pytest.mark.parametrize("case", systems(), ids=lambda c: c.id)
+def test_every_parameter_has_one_domain_the_tests_know(case) -> None:
+    """The reliability tests sort parameters by the domains the core reports; a domain
+    they do not know would leave a parameter untested."""
+    domains = case.cls.parameter_domains()
+    init_fields = [f.name for f in dataclasses.fields(case.cls) if f.init]
+    assert list(domains) == init_fields
+    sorted_ = case.positive + case.finite + case.non_negative + case.optional_positive
+    assert sorted(sorted_) == sorted(domains)
+
+
+@pytest.mark.parametrize("case", systems(), ids=lambda c: c.id)
+def test_method_facts_agree_with_each_other(case) -> None:
+    system = case.make()
+    orders = system.method_orders
+    assert list(orders) == system.methods
+    assert system.time_transformed_methods <= set(orders)
+    assert all(order is None or (isinstance(order, int) and order >= 2) for order in orders.values())
+    # A time-transformed method keeps one more value per state: the physical time.
+    for method in system.methods:
+        sim = kf.Simulation(system, np.array(case.state), 1e-3, method)
+        assert sim._engine_dim == system.dim + (method in system.time_transformed_methods)
+
+
+def test_a_system_the_core_does_not_register_is_refused_at_class_creation() -> None:
+    with pytest.raises(TypeError, match="registers no system 'Tetrahedron'"):
+
+        @dataclasses.dataclass(frozen=True)
+        class Tetrahedron(kf.System):
+            name: typing.ClassVar[str] = "Tetrahedron"

@@ -1,4 +1,4 @@
-"""The seed's two-body problem from integrated trajectories: total momentum and angular
+"""The two-body problem from integrated trajectories: total momentum and angular
 momentum conserved, the centre of mass in uniform motion, and the relative coordinate
 r = r1 − r2 moving as the reduced one-body (Kepler) problem."""
 
@@ -106,7 +106,7 @@ def test_relative_coordinates_round_trip(m1: float, m2: float, R, V, r, v) -> No
     back = tb.to_relative(y)
     for got, want in zip(back, (R, V, r, v)):
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * (1 + np.abs(want).max()))
-    # r1 = R + (m2/M) r and r2 = R − (m1/M) r, as the seed derives.
+    # r1 = R + (m2/M) r and r2 = R − (m1/M) r, by the centre-of-mass reduction.
     M = m1 + m2
     np.testing.assert_allclose(y[0:3], R + m2 / M * r, rtol=1e-15, atol=1e-14)
     np.testing.assert_allclose(y[3:6], R - m1 / M * r, rtol=1e-15, atol=1e-14)

@@ -1,4 +1,4 @@
-"""Hostile input (issue 7, part 1): every bad input of API.md's "Errors" section raises
+"""Hostile input: every bad input the documented errors name raises
 ValueError (TypeError for a wrong type) before any work starts, with a message naming
 the parameter, the value and what is allowed. One test per case."""
 
@@ -18,7 +18,7 @@ from _reliability import SystemCase, systems, value_in
 
 NAN, INF = math.nan, math.inf
 KEPLER_STATE = np.array([1.0, 0.0, 0.0, 0.0, 1.2, 0.0])
-#: API.md's methods; every one must be listed when a method name is unknown (and so
+#: The methods every system has; every one must be listed when a method name is unknown (and so
 #: must every other method the system has: see test_unknown_method_lists_the_systems_methods).
 VALID_METHODS = ("leapfrog", "yoshida4", "yoshida6", "yoshida8", "rk4")
 
@@ -574,7 +574,7 @@ def test_analytic_wrong_types(fn, args, name, exc) -> None:
         fn(*args)
 
 
-# Pendulum tools (API.md "Analytic tools").
+# Pendulum tools.
 
 
 def _need(name: str):

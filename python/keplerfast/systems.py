@@ -28,10 +28,22 @@ class System:
 
     name: ClassVar[str]
     dim: ClassVar[int]
+    #: The quantities the flow conserves, by name (e.g. "energy", "angular_momentum").
+    conserved: ClassVar[tuple[str, ...]]
+    #: Whether the system has a singular centre (r = 0) that orbits can fall onto.
+    has_centre: ClassVar[bool]
 
     def __init_subclass__(cls, **kwargs: object) -> None:
         super().__init_subclass__(**kwargs)
-        cls.dim = _core.system_table()[cls.name]["dim"]
+        table = _core.system_table()
+        if cls.name not in table:
+            raise TypeError(
+                f"{cls.__name__}: the core registers no system {cls.name!r}; it has {', '.join(sorted(table))}"
+            )
+        facts = table[cls.name]
+        cls.dim = facts["dim"]
+        cls.conserved = tuple(facts["conserved"])
+        cls.has_centre = facts["centre"]
 
     def __post_init__(self) -> None:
         # Python checks only that each value is a number (TypeError); the domains, and
