@@ -36,6 +36,7 @@ changes what the run keeps or holds, its share of `RunPlan.footprint` and of
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,12 +70,9 @@ class Setup:
     dt: float
     compensated: bool
     monitor: bool
-
-    @property
-    def time_transformed(self) -> bool:
-        """Whether `dt` is a step in a transformed time: the physical time t is then one
-        more value of the engine's state, after the system's own."""
-        return self.method in self.system.time_transformed_methods
+    #: Whether `dt` is a step in a transformed time: the physical time t is then one
+    #: more value of the engine's state, after the system's own.
+    time_transformed: bool
 
     @property
     def engine_dim(self) -> int:
@@ -114,7 +112,8 @@ def step_size(value: Any) -> float:
 
 def setup(sys_: Any, method_: Any, dt: Any, compensated: Any, monitor: Any) -> Setup:
     s = system(sys_)
-    return Setup(s, method(s, method_), step_size(dt), bool(compensated), bool(monitor))
+    m = method(s, method_)
+    return Setup(s, m, step_size(dt), bool(compensated), bool(monitor), m in s.time_transformed_methods)
 
 
 def thread_count(value: Any) -> int | None:
@@ -220,9 +219,15 @@ def engine_bytes_per_state(s: Setup) -> int:
     orbit's snapshot record (state, compensation, stop record, monitor), which bounds
     what it holds while running and while being built. Measured on a one-orbit engine,
     so it follows the core whatever its internal state size for the method."""
-    probe = np.zeros((1, s.engine_dim))
+    return _engine_bytes(s.system, s.method, s.compensated, s.monitor, s.engine_dim)
+
+
+@functools.lru_cache(maxsize=256)
+def _engine_bytes(system: "System", method: str, compensated: bool, monitor: bool, engine_dim: int) -> int:
+    probe = np.zeros((1, engine_dim))
     probe[0, 0] = 1.0  # a regular state of every system (r = 1, theta = 1)
-    return int(s.build(probe).snapshot().size) * _FLOAT
+    engine = _core.Engine(system.name, system._params(), probe, 1.0, method, compensated, monitor)
+    return int(engine.snapshot().size) * _FLOAT
 
 
 def input_copy_bytes(arr: np.ndarray) -> int:

@@ -3,6 +3,7 @@ names the parameter, the value and what is allowed."""
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 import os
@@ -104,6 +105,7 @@ def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
     return finite_states(name, state_array(name, value, dim))
 
 
+@functools.lru_cache(maxsize=1)
 def physical_memory_bytes() -> int:
     try:
         return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
@@ -133,6 +135,22 @@ def address_space_headroom() -> int | None:
 def cgroup_headroom() -> int | None:
     """What the container's memory limit (cgroup v2 `memory.max`, or v1) leaves, or None
     without one."""
+    found = _cgroup_limit()
+    if found is None:
+        return None
+    limit, usage_file = found
+    try:
+        with open(usage_file) as f:
+            usage = int(f.read().strip())
+    except (OSError, ValueError):
+        return None
+    return max(limit - usage, 0)
+
+
+@functools.lru_cache(maxsize=1)
+def _cgroup_limit() -> tuple[int, str] | None:
+    """The container's memory limit and the file of its current usage (read once: the
+    limit does not change under a running process), or None without a limit."""
     for limit_file, usage_file in (
         ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
         ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
@@ -140,15 +158,14 @@ def cgroup_headroom() -> int | None:
         try:
             with open(limit_file) as f:
                 text = f.read().strip()
-            if text == "max":
-                return None
+        except OSError:
+            continue
+        if text == "max":
+            return None
+        try:
             limit = int(text)
-            with open(usage_file) as f:
-                usage = int(f.read().strip())
-        except (OSError, ValueError):
+        except ValueError:
             continue
         # v1 reports "no limit" as a huge number, past any machine's memory.
-        if limit >= physical_memory_bytes():
-            return None
-        return max(limit - usage, 0)
+        return None if limit >= physical_memory_bytes() else (limit, usage_file)
     return None

@@ -4,7 +4,8 @@ vectorised over leading axes."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+import functools
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -14,6 +15,16 @@ from . import _core
 from . import _validation as check
 
 FloatArray = NDArray[np.float64]
+
+#: The core's registration of every system (fixed for the life of the process).
+_TABLE = _core.system_table()
+
+
+@functools.lru_cache(maxsize=256)
+def _method_table(system: "System") -> tuple[tuple[str, int | None, bool], ...]:
+    """The core's methods for a system (name, order, time-transformed), asked once per
+    distinct system: systems are immutable and compare by value."""
+    return tuple(_core.methods(system.name, system._params()))
 
 
 @dataclass(frozen=True)
@@ -35,12 +46,11 @@ class System:
 
     def __init_subclass__(cls, **kwargs: object) -> None:
         super().__init_subclass__(**kwargs)
-        table = _core.system_table()
-        if cls.name not in table:
+        if cls.name not in _TABLE:
             raise TypeError(
-                f"{cls.__name__}: the core registers no system {cls.name!r}; it has {', '.join(sorted(table))}"
+                f"{cls.__name__}: the core registers no system {cls.name!r}; it has {', '.join(sorted(_TABLE))}"
             )
-        facts = table[cls.name]
+        facts = _TABLE[cls.name]
         cls.dim = facts["dim"]
         cls.conserved = tuple(facts["conserved"])
         cls.has_centre = facts["centre"]
@@ -57,13 +67,13 @@ class System:
 
     @classmethod
     def _parameter_names(cls) -> list[tuple[str, bool]]:
-        return [(p["name"], p["optional"]) for p in _core.system_table()[cls.name]["params"]]
+        return [(p["name"], p["optional"]) for p in _TABLE[cls.name]["params"]]
 
     @classmethod
     def parameter_domains(cls) -> dict[str, tuple[str, bool]]:
         """Each constructor parameter's domain, as the core checks it: name →
         (`"positive"`, `"non_negative"` or `"finite"`, whether it may be None)."""
-        return {p["name"]: (p["domain"], p["optional"]) for p in _core.system_table()[cls.name]["params"]}
+        return {p["name"]: (p["domain"], p["optional"]) for p in _TABLE[cls.name]["params"]}
 
     def _params(self) -> list[tuple[str, float | None]]:
         """The numbers the Rust core builds the system from (None: an optional one left out)."""
@@ -87,13 +97,10 @@ class System:
         system has none. `angular_momentum_error` compares its norm."""
         return None
 
-    def _method_table(self) -> list[tuple[str, int | None, bool]]:
-        return list(_core.methods(self.name, self._params()))
-
     @property
     def methods(self) -> list[str]:
         """The integration methods this system supports, in the order users see them."""
-        return [name for name, _, _ in self._method_table()]
+        return [name for name, _, _ in _method_table(self)]
 
     @property
     def method_orders(self) -> dict[str, int | None]:
@@ -102,13 +109,13 @@ class System:
         method exact for this system (`"kepler"`, the exact Kepler drift). For a
         time-transformed method the order is in its own (transformed) step, and for the
         Wisdom–Holman family in the perturbation's step."""
-        return {name: order for name, order, _ in self._method_table()}
+        return {name: order for name, order, _ in _method_table(self)}
 
     @property
     def time_transformed_methods(self) -> frozenset[str]:
         """The methods whose `dt` is a step in a transformed time: the physical time t is
         then one more value of the engine's state, and `Trajectory.t` has the batch shape."""
-        return frozenset(name for name, _, transformed in self._method_table() if transformed)
+        return frozenset(name for name, _, transformed in _method_table(self) if transformed)
 
 
 @dataclass(frozen=True)
