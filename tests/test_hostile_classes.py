@@ -168,15 +168,15 @@ def test_a_second_writer_on_one_path_fails_at_once_and_the_first_finishes(tmp_pa
     child, go, result = _start_writer(tmp_path, path)
     try:
         y = np.array([1.0, 0.0, 0.0, 0.0, 1.1, 0.0])
-        with pytest.raises(checkpoint.CheckpointBusyError, match="run.ckpt"):
+        with pytest.raises(kf.CheckpointBusyError, match="run.ckpt"):
             kf.integrate(kf.Kepler(), y, 1e-3, 10**9, checkpoint=path, checkpoint_every=5)
-        with pytest.raises(checkpoint.CheckpointBusyError):
+        with pytest.raises(kf.CheckpointBusyError):
             kf.resume(path)
-        with pytest.raises(checkpoint.CheckpointBusyError):
+        with pytest.raises(kf.CheckpointBusyError):
             kf.Simulation(kf.Kepler(), y, 1e-3).save(path)
         # The same in this process: a run holds its path against its own process too.
         other = tmp_path / "mine.ckpt"
-        with checkpoint.PathLock(other), pytest.raises(checkpoint.CheckpointBusyError):
+        with checkpoint.PathLock(other), pytest.raises(kf.CheckpointBusyError):
             kf.integrate(kf.Kepler(), y, 1e-3, 10, checkpoint=other, checkpoint_every=5)
     finally:
         _finish(child, go, result)

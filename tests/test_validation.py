@@ -36,7 +36,8 @@ COVERED = {
 }
 #: Public names that take no user input of their own.
 NO_INPUT = {
-    "System", "Trajectory", "Elements", "ConicalPendulum", "CheckpointError", "simd_level", "__version__",
+    "System", "Trajectory", "Elements", "ConicalPendulum", "CheckpointError", "CheckpointBusyError", "simd_level",
+    "__version__",
 }
 
 

@@ -13,7 +13,7 @@ from importlib.metadata import PackageNotFoundError, version
 from . import _core
 from .analytic import Elements, elements, kepler_period, orbit_radius, areal_velocity, propagate_kepler
 from .analytic import state_from_elements
-from .checkpoint import CheckpointError, resume
+from .checkpoint import CheckpointBusyError, CheckpointError, resume
 from .simulation import Simulation, Trajectory, integrate
 from .analytic import ConicalPendulum, conical_pendulum, pendulum_period, small_angle_period
 from .systems import Kepler, System
@@ -38,6 +38,7 @@ def __getattr__(name: str) -> object:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
+    "CheckpointBusyError",
     "CheckpointError",
     "ConicalPendulum",
     "Elements",
