@@ -138,8 +138,9 @@ def _wh_error(c: float, method: str, steps: int) -> float:
     return float(np.linalg.norm(final[:3] - reference[:3]))
 
 
-@pytest.mark.parametrize("method,order,steps", [("wh", 2, 100), ("wh4", 4, 50), ("wh6", 6, 25)])
-def test_wisdom_holman_order(method: str, order: int, steps: int) -> None:
+@pytest.mark.parametrize("method,steps", [("wh", 100), ("wh4", 50), ("wh6", 25)])
+def test_wisdom_holman_order(method: str, steps: int) -> None:
+    order = kf.Kepler(c=10.0).method_orders[method]
     measured = np.log2(_wh_error(10.0, method, steps) / _wh_error(10.0, method, 2 * steps))
     assert measured == pytest.approx(order, abs=0.35)
 
@@ -209,8 +210,9 @@ def test_logh_phase_follows_the_exact_solution() -> None:
     assert np.max(np.linalg.norm(tr.y[:, :3] - exact[:, :3], axis=-1)) < 2e-4
 
 
-@pytest.mark.parametrize("method,order", [("logh", 2), ("logh4", 4)])
-def test_logh_order(method: str, order: int) -> None:
+@pytest.mark.parametrize("method", ["logh", "logh4"])
+def test_logh_order(method: str) -> None:
+    order = kf.Kepler().method_orders[method]
     # The phase error at the reported physical time, after 10 orbits at e = 0.9.
     errors = []
     for n in (200, 400):
@@ -220,12 +222,13 @@ def test_logh_order(method: str, order: int) -> None:
     assert np.log2(errors[0] / errors[1]) == pytest.approx(order, abs=0.35)
 
 
-@pytest.mark.parametrize("method,order", [("logh", 2), ("logh4", 4)])
-def test_relativistic_logh_order(method: str, order: int) -> None:
+@pytest.mark.parametrize("method", ["logh", "logh4"])
+def test_relativistic_logh_order(method: str) -> None:
     # With c the orbit is no longer kept exactly: the position error (against kahanli8
     # run to the very physical time logh reports) and the peak energy error both
     # converge at the method's order.
     system = kf.Kepler(1.0, c=10.0)
+    order = system.method_orders[method]
     y0 = kepler_state(e=0.6, inclination=0.4, true_anomaly=1.0)
     errors, energy_errors = [], []
     for n in (200, 400):

@@ -1,5 +1,6 @@
-"""The seed's systems as immutable parameter objects. Their quantities are evaluated by
-the Rust core (the same code the integrators monitor), vectorised over leading axes."""
+"""The classic examples of Lagrangian mechanics as immutable parameter objects. Their
+quantities are evaluated by the Rust core (the same code the integrators monitor),
+vectorised over leading axes."""
 
 from __future__ import annotations
 
@@ -18,19 +19,43 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True)
 class System:
     """Base of all systems: `dim`, `name`, `energy(y)` and the momentum the engine
-    monitors. Subclasses are frozen dataclasses, so they compare by value and pickle."""
+    monitors. Subclasses are frozen dataclasses, so they compare by value and pickle.
+
+    What a system is comes from the core's registration of it, read once: its state
+    size `dim`, its parameters' domains (checked by the core, with its messages, when a
+    system is made), its methods with their orders, and which of them are
+    time-transformed."""
 
     name: ClassVar[str]
     dim: ClassVar[int]
 
-    def _params(self) -> list[tuple[str, float]]:
-        """The numbers the Rust core builds the system from."""
-        return [(f.name, float(getattr(self, f.name))) for f in fields(self) if getattr(self, f.name) is not None]
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.dim = _core.system_table()[cls.name]["dim"]
 
-    @property
-    def _core_system(self) -> str:
-        """The core's name for this system."""
-        return self.name
+    def __post_init__(self) -> None:
+        # Python checks only that each value is a number (TypeError); the domains, and
+        # the messages that name them, are the core's.
+        for name, optional in self._parameter_names():
+            value = getattr(self, name)
+            if not (optional and value is None):
+                object.__setattr__(self, name, check.real(name, value))
+        _core.check_params(self.name, self._params())
+
+
+    @classmethod
+    def _parameter_names(cls) -> list[tuple[str, bool]]:
+        return [(p["name"], p["optional"]) for p in _core.system_table()[cls.name]["params"]]
+
+    @classmethod
+    def parameter_domains(cls) -> dict[str, tuple[str, bool]]:
+        """Each constructor parameter's domain, as the core checks it: name →
+        (`"positive"`, `"non_negative"` or `"finite"`, whether it may be None)."""
+        return {p["name"]: (p["domain"], p["optional"]) for p in _core.system_table()[cls.name]["params"]}
+
+    def _params(self) -> list[tuple[str, float | None]]:
+        """The numbers the Rust core builds the system from (None: an optional one left out)."""
+        return [(name, getattr(self, name)) for name, _ in self._parameter_names()]
 
     def _invariants(self, y: ArrayLike) -> tuple[FloatArray, FloatArray]:
         arr = check.float_array("y", y)
@@ -38,7 +63,7 @@ class System:
             raise ValueError(f"y: expected shape (..., {self.dim}), got {arr.shape}")
         batch = arr.shape[:-1]
         flat = np.ascontiguousarray(arr.reshape(-1, self.dim))
-        e, h = _core.invariants(self._core_system, self._params(), flat)
+        e, h = _core.invariants(self.name, self._params(), flat)
         return e.reshape(batch), h.reshape(batch + (3,))
 
     def energy(self, y: ArrayLike) -> FloatArray:
@@ -50,16 +75,28 @@ class System:
         system has none. `angular_momentum_error` compares its norm."""
         return None
 
+    def _method_table(self) -> list[tuple[str, int | None, bool]]:
+        return list(_core.methods(self.name, self._params()))
+
     @property
     def methods(self) -> list[str]:
-        """The integration methods this system supports."""
-        return [name for name, _, _ in _core.methods(self._core_system, self._params())]
+        """The integration methods this system supports, in the order users see them."""
+        return [name for name, _, _ in self._method_table()]
+
+    @property
+    def method_orders(self) -> dict[str, int | None]:
+        """Each method's order of accuracy in `dt` (the global error of a fixed span
+        shrinks like dt**order), as the core's coefficient tables give it; None for a
+        method exact for this system (`"kepler"`, the exact Kepler drift). For a
+        time-transformed method the order is in its own (transformed) step, and for the
+        Wisdom–Holman family in the perturbation's step."""
+        return {name: order for name, order, _ in self._method_table()}
 
     @property
     def time_transformed_methods(self) -> frozenset[str]:
         """The methods whose `dt` is a step in a transformed time: the physical time t is
         then one more value of the engine's state, and `Trajectory.t` has the batch shape."""
-        return frozenset({"logh", "logh4"}) & set(self.methods)
+        return frozenset(name for name, _, transformed in self._method_table() if transformed)
 
 
 @dataclass(frozen=True)
@@ -67,7 +104,7 @@ class Kepler(System):
     """The relative coordinate of the two-body problem, r = r1 − r2, per unit reduced
     mass: H = ½|v|² − GM/|r|. State `[x, y, z, vx, vy, vz]`; `gm` = G(m1 + m2).
 
-    `c`: the speed of light, for the seed's relativistic correction: the effective
+    `c`: the speed of light, for the first post-Newtonian correction: the effective
     potential gains −GM h²/(c² r³), h the orbit's angular momentum from its initial
     state, so a = −GM r/r³ (1 + 3h²/(c² r²)). None is Newtonian.
 
@@ -80,13 +117,6 @@ class Kepler(System):
     collision_radius: float = 0.0
 
     name: ClassVar[str] = "Kepler"
-    dim: ClassVar[int] = 6
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "gm", check.positive("gm", self.gm))
-        if self.c is not None:
-            object.__setattr__(self, "c", check.positive("c", self.c))
-        object.__setattr__(self, "collision_radius", check.non_negative("collision_radius", self.collision_radius))
 
     def angular_momentum(self, y: ArrayLike) -> FloatArray:
         """h = r × v, shape `(..., 3)`."""
@@ -115,12 +145,6 @@ class SimplePendulum(System):
     mass: float = 1.0
 
     name: ClassVar[str] = "SimplePendulum"
-    dim: ClassVar[int] = 2
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "length", check.positive("length", self.length))
-        object.__setattr__(self, "g", check.finite("g", self.g))
-        object.__setattr__(self, "mass", check.positive("mass", self.mass))
 
 
 @dataclass(frozen=True)
@@ -138,12 +162,6 @@ class SphericalPendulum(System):
     mass: float = 1.0
 
     name: ClassVar[str] = "SphericalPendulum"
-    dim: ClassVar[int] = 4
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "length", check.positive("length", self.length))
-        object.__setattr__(self, "g", check.finite("g", self.g))
-        object.__setattr__(self, "mass", check.positive("mass", self.mass))
 
     def p_phi(self, y: ArrayLike) -> FloatArray:
         """p_φ = m l² φ̇ sin²θ, the z angular momentum, shape `(...)`."""
@@ -172,12 +190,6 @@ class RadialKepler(System):
     c: float | None = None
 
     name: ClassVar[str] = "RadialKepler"
-    dim: ClassVar[int] = 4
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "gm", check.positive("gm", self.gm))
-        if self.c is not None:
-            object.__setattr__(self, "c", check.positive("c", self.c))
 
     def angular_momentum(self, y: ArrayLike) -> FloatArray:
         """h = r² φ̇, shape `(...)`."""
@@ -211,13 +223,6 @@ class TwoBody(System):
     collision_radius: float = 0.0
 
     name: ClassVar[str] = "TwoBody"
-    dim: ClassVar[int] = 12
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "m1", check.positive("m1", self.m1))
-        object.__setattr__(self, "m2", check.positive("m2", self.m2))
-        object.__setattr__(self, "G", check.positive("G", self.G))
-        object.__setattr__(self, "collision_radius", check.non_negative("collision_radius", self.collision_radius))
 
     @property
     def total_mass(self) -> float:
