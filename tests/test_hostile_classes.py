@@ -282,9 +282,8 @@ def test_a_huge_batch_under_an_address_space_limit_is_refused_not_aborted(limit_
             print("ran")
     """)
     assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
-    assert out.stdout.startswith(("ValueError", "MemoryError", "ran")), out.stdout
-    if out.stdout.startswith("ValueError"):
-        assert "max_output_bytes" in out.stdout and "ulimit" in out.stdout
+    # Refused by the count, before the engine allocates anything.
+    assert out.stdout.startswith("ValueError") and "ulimit" in out.stdout, out.stdout
 
 
 def _refused_without_allocating(call: Any) -> bool:
