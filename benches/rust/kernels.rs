@@ -1,8 +1,8 @@
 //! Criterion benchmarks of keplerfast's Rust core, without Python.
 //!
 //! The engine as the bindings drive it: `SystemSpec::parse("Kepler", ..)` →
-//! `.engine(method, dt, compensated, monitor, &y)` → `.advance(steps, 0, &mut [], 0, 0,
-//! Some(threads))`, for leapfrog and yoshida4, plain and compensated (monitor off), on
+//! `.engine(method, dt, compensated, monitor, &y)` →
+//! `.advance(Advance::steps(steps).threads(Some(threads)))`, for leapfrog and yoshida4, plain and compensated (monitor off), on
 //!
 //! - `ensemble`: 1024 orbits × 100 steps, on 1 and 2 threads (2 only if the machine has 2+
 //!   cores), and
@@ -23,6 +23,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use keplerfast::engine::Advance;
 use keplerfast::registry::SystemSpec;
 
 const E: f64 = 0.5;
@@ -112,7 +113,7 @@ fn bench_case(c: &mut Criterion, group_name: &str, n: usize, steps: u64, threads
                 group.bench_function(id, |bch| {
                     bch.iter(|| {
                         engine
-                            .advance(black_box(steps), 0, &mut [], 0, 0, Some(t))
+                            .advance(Advance::steps(black_box(steps)).threads(Some(t)))
                             .expect("advance")
                     })
                 });

@@ -2,6 +2,7 @@
 //! reversibility, convergence against the universal-variable solution, fault isolation.
 
 use keplerfast::analytic::universal;
+use keplerfast::engine::Advance;
 use keplerfast::registry::SystemSpec;
 
 fn kepler_with_collision_radius(radius: f64) -> SystemSpec {
@@ -31,7 +32,7 @@ fn batch(n: usize) -> Vec<f64> {
 
 fn run(method: &str, y: &[f64], dt: f64, steps: u64, threads: Option<usize>) -> Vec<f64> {
     let mut e = kepler().engine(method, dt, true, false, y).unwrap();
-    e.advance(steps, 0, &mut [], 0, 0, threads).unwrap();
+    e.advance(Advance::steps(steps).threads(threads)).unwrap();
     let mut out = vec![0.0; y.len()];
     e.states(&mut out);
     out
@@ -91,7 +92,7 @@ fn a_plunging_orbit_stops_alone_and_the_others_are_untouched() {
     y[18..24].copy_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
     let spec = kepler_with_collision_radius(1e-2);
     let mut e = spec.engine("leapfrog", 1e-4, true, false, &y).unwrap();
-    e.advance(20_000, 0, &mut [], 0, 0, None).unwrap();
+    e.advance(Advance::steps(20_000)).unwrap();
     let status = e.statuses();
     assert!(status[3].is_some(), "the plunging orbit must stop");
     let (_, step) = status[3].unwrap();
@@ -107,7 +108,7 @@ fn a_plunging_orbit_stops_alone_and_the_others_are_untouched() {
         let mut alone = spec
             .engine("leapfrog", 1e-4, true, false, &y[6 * i..6 * i + 6])
             .unwrap();
-        alone.advance(20_000, 0, &mut [], 0, 0, None).unwrap();
+        alone.advance(Advance::steps(20_000)).unwrap();
         let mut solo = [0.0; 6];
         alone.states(&mut solo);
         assert_eq!(&out[6 * i..6 * i + 6], &solo[..]);
@@ -118,11 +119,11 @@ fn a_plunging_orbit_stops_alone_and_the_others_are_untouched() {
 fn snapshot_and_restore_continue_bit_for_bit() {
     let y = batch(11);
     let mut a = kepler().engine("yoshida4", 0.01, true, true, &y).unwrap();
-    a.advance(300, 0, &mut [], 0, 0, None).unwrap();
+    a.advance(Advance::steps(300)).unwrap();
     let mut b = kepler().engine("yoshida4", 0.01, true, true, &y).unwrap();
     b.restore(&a.snapshot()).unwrap();
-    a.advance(200, 0, &mut [], 0, 0, None).unwrap();
-    b.advance(200, 0, &mut [], 0, 0, None).unwrap();
+    a.advance(Advance::steps(200)).unwrap();
+    b.advance(Advance::steps(200)).unwrap();
     assert_eq!(a.snapshot(), b.snapshot());
     assert!(b.restore(&a.snapshot()[1..]).is_err());
 }

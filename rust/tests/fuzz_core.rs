@@ -8,7 +8,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use keplerfast::analytic::universal::{lagrange_coefficients, propagate, SolverError};
-use keplerfast::engine::Engine;
+use keplerfast::engine::{Advance, Engine};
 use keplerfast::registry::{Registration, SystemSpec, SYSTEMS};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
@@ -214,17 +214,21 @@ fn exercise(run: Run) -> Result<(), String> {
     BUILT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     // A buffer of the wrong size is refused, not written out of bounds.
     let mut wrong = vec![0.0; n * dim + 1];
-    if engine.advance(3, 1, &mut wrong, 3, 0, run.threads).is_ok() {
+    if engine
+        .advance(
+            Advance::steps(3)
+                .saving(1, &mut wrong, 3, 0)
+                .threads(run.threads),
+        )
+        .is_ok()
+    {
         return Err("advance accepted a wrong-sized output buffer".into());
     }
     if engine
         .advance(
-            3,
-            1,
-            &mut vec![0.0; n * 3 * dim],
-            3,
-            usize::MAX,
-            run.threads,
+            Advance::steps(3)
+                .saving(1, &mut vec![0.0; n * 3 * dim], 3, usize::MAX)
+                .threads(run.threads),
         )
         .is_ok()
     {
@@ -237,7 +241,11 @@ fn exercise(run: Run) -> Result<(), String> {
         (run.steps / run.save_every) as usize
     };
     let mut out = vec![f64::NAN; n * rows * dim];
-    match engine.advance(run.steps, run.save_every, &mut out, rows, 0, run.threads) {
+    match engine.advance(
+        Advance::steps(run.steps)
+            .saving(run.save_every, &mut out, rows, 0)
+            .threads(run.threads),
+    ) {
         Ok(()) => {}
         // No thread pool of zero threads (a batch of one block needs none).
         Err(_) if run.threads == Some(0) => return Ok(()),
@@ -299,7 +307,11 @@ fn exercise(run: Run) -> Result<(), String> {
     }
     if again.restore(&garbage).is_ok() {
         let mut scratch = vec![0.0; 0];
-        let _ = again.advance(5, 0, &mut scratch, 0, 0, Some(1));
+        let _ = again.advance(
+            Advance::steps(5)
+                .saving(0, &mut scratch, 0, 0)
+                .threads(Some(1)),
+        );
         let mut s = vec![0.0; n * dim];
         again.states(&mut s);
         let _ = again.statuses();

@@ -11,7 +11,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::engine::{self, Engine};
+use crate::engine::{self, Advance, Engine};
 use crate::error::Error;
 use crate::registry::{self, SystemSpec};
 
@@ -118,8 +118,14 @@ impl PyEngine {
             .as_slice_mut()
             .map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
         let inner = &mut self.inner;
-        py.detach(|| inner.advance(steps, save_every, buf, rows_total, row_offset, threads))
-            .map_err(to_py_err)
+        py.detach(|| {
+            inner.advance(
+                Advance::steps(steps)
+                    .saving(save_every, buf, rows_total, row_offset)
+                    .threads(threads),
+            )
+        })
+        .map_err(to_py_err)
     }
 
     /// The current states, `(n, dim)`.

@@ -18,32 +18,47 @@ pub use simple_pendulum::SimplePendulum;
 pub use spherical_pendulum::SphericalPendulum;
 pub use two_body::TwoBody;
 
-/// Why an orbit stopped before the requested number of steps.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Fault {
+/// The one table of faults: each variant with its status name, in status-code order
+/// (code 0 is "ok"; a fault's code is its place in the table, from 1). A new status is
+/// a new line at the end, so the codes of saved runs keep their meaning.
+macro_rules! fault_table {
+    ($($(#[$doc:meta])* $variant:ident => $name:literal,)+) => {
+        /// Why an orbit stopped before the requested number of steps.
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        #[repr(u8)]
+        pub enum Fault {
+            $($(#[$doc])* $variant,)+
+        }
+
+        impl Fault {
+            /// Every fault, in code order.
+            pub const ALL: &'static [Fault] = &[$(Fault::$variant),+];
+            /// Every status an orbit can have, by code: 0 is "ok", then each fault.
+            pub const STATUS_NAMES: &'static [&'static str] = &["ok", $($name),+];
+        }
+    };
+}
+
+fault_table! {
     /// The separation reached the system's collision radius (or zero).
-    Collision,
+    Collision => "collision",
     /// A state variable became NaN or infinite (overflow).
-    NonFinite,
+    NonFinite => "non-finite",
 }
 
 impl Fault {
-    /// Every status an orbit can have, by code: 0 is "ok", then each fault.
-    pub const STATUS_NAMES: [&'static str; 3] = ["ok", "collision", "non-finite"];
-
     /// This fault's index in `STATUS_NAMES`.
     pub fn code(self) -> u8 {
-        match self {
-            Fault::Collision => 1,
-            Fault::NonFinite => 2,
-        }
+        self as u8 + 1
     }
 
     pub fn name(self) -> &'static str {
-        match self {
-            Fault::Collision => "collision",
-            Fault::NonFinite => "non-finite",
-        }
+        Self::STATUS_NAMES[usize::from(self.code())]
+    }
+
+    /// The fault of a status code; None for "ok" and for codes no fault has.
+    pub fn from_code(code: u8) -> Option<Fault> {
+        Self::ALL.get(usize::from(code).checked_sub(1)?).copied()
     }
 }
 
@@ -156,6 +171,23 @@ pub fn apply_kick<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: us
 ) {
     for &k in S::KICKED {
         add_scaled::<U, N, L>(b, k, h, &rate[k]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Fault;
+
+    #[test]
+    fn codes_names_and_the_table_agree() {
+        assert_eq!(Fault::STATUS_NAMES[0], "ok");
+        assert_eq!(Fault::STATUS_NAMES.len(), Fault::ALL.len() + 1);
+        for &f in Fault::ALL {
+            assert_eq!(Fault::from_code(f.code()), Some(f));
+            assert_eq!(Fault::STATUS_NAMES[usize::from(f.code())], f.name());
+        }
+        assert_eq!(Fault::from_code(0), None);
+        assert_eq!(Fault::from_code(Fault::ALL.len() as u8 + 1), None);
     }
 }
 
