@@ -18,7 +18,6 @@ from conftest import kepler_state
 G = 9.81
 METHODS = ["leapfrog", "yoshida4", "yoshida6", "yoshida8", "rk4"]
 SYMPLECTIC = METHODS[:-1]
-ORDER = {"leapfrog": 2, "yoshida4": 4, "yoshida6": 6, "yoshida8": 8, "rk4": 4}
 
 SPHERICAL = kf.SphericalPendulum(length=1.2, g=G, mass=0.8)
 RELATIVISTIC = kf.Kepler(gm=1.0, c=8.0)
@@ -132,11 +131,12 @@ ORDER_CASES = [
 @pytest.mark.parametrize("case,reference,t_end,steps", ORDER_CASES, ids=[c[0] for c in ORDER_CASES])
 def test_order_of_convergence(case: str, reference, t_end: float, steps: dict[int, int], method: str) -> None:
     system, y0, _ = CASES[case]
+    order = system.method_orders[method]
     exact = reference(y0, t_end)
-    n = steps[ORDER[method]]
+    n = steps[order]
     errors = [np.abs(kf.integrate(system, y0, t_end / k, k, method=method).final - exact).max() for k in (n, 2 * n)]
     assert errors[1] > 1e-11, "the finer run is at the reference's accuracy: coarsen the steps"
-    assert np.log2(errors[0] / errors[1]) == pytest.approx(ORDER[method], abs=0.4)
+    assert np.log2(errors[0] / errors[1]) == pytest.approx(order, abs=0.4)
 
 
 # --- batches ---------------------------------------------------------------------
