@@ -15,7 +15,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import keplerfast as kf
-from keplerfast import _catalog, cli, demo
+from keplerfast import _catalog, cli, demo, runfile
 
 COMMANDS = ("demo", "run", "plot", "bench")
 
@@ -58,6 +58,34 @@ def test_run_help_lists_every_exported_system_and_its_parameters() -> None:
         assert name in text
         for field in dataclasses.fields(cls):
             assert "--" + field.name.replace("_", "-") in text
+
+
+@pytest.mark.parametrize("name", sorted(cli._systems()))
+def test_each_systems_run_help_shows_its_state_layout_and_required_parameters(
+    name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exited:
+        cli.main(["run", name, "--help"])
+    assert exited.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    cls = cli._systems()[name]
+    layout = ",".join(cli.view(cls).state)
+    assert len(cli.view(cls).state) == cls.dim and f"{cls.dim} values" in text and layout in text
+    for field in dataclasses.fields(cls):
+        flag = "--" + field.name.replace("_", "-")
+        required = field.default is dataclasses.MISSING
+        assert (f"{flag} X required" if required else f"{flag} X default") in text, flag
+    # Only this system's parameters are offered.
+    others = {f.name for c in cli._systems().values() for f in dataclasses.fields(c)} - {f.name for f in dataclasses.fields(cls)}
+    assert not any(f" --{o.replace('_', '-')} X" in text for o in others)
+
+
+@pytest.mark.parametrize("args", [("--state", "-1,0.5"), ("--state=-1,0.5",), ("--state", "-1e-1,5e-1")])
+def test_negative_numbers_work_as_values(tmp_path: Path, args: tuple[str, ...]) -> None:
+    out = tmp_path / "p.npz"
+    assert cli.main(["run", "simple-pendulum", *args, "--dt", "-1e-3", "--steps", "10", "-o", str(out)]) == 0
+    traj, _ = runfile.read(out)
+    assert traj.dt == -1e-3 and traj.y[0, 0] in (-1.0, -0.1)
 
 
 # --- demo --------------------------------------------------------------------------------
@@ -173,7 +201,7 @@ def test_run_checkpoint_then_resume(tmp_path: Path) -> None:
 def test_cli_output_reads_back_as_a_trajectory(tmp_path: Path) -> None:
     out = tmp_path / "k.npz"
     keplerfast("run", "kepler", "--state", "1,0,0,0,1.1,0", "--dt", "0.01", "--steps", "100", "--monitor", "-o", out)
-    traj, meta = cli.read_output(out)
+    traj, meta = runfile.read(out)
     want = kf.integrate(kf.Kepler(), [1, 0, 0, 0, 1.1, 0], 0.01, 100, monitor=True)
     assert traj.system == want.system and traj.status == "ok" and traj.steps == 100
     assert np.array_equal(traj.y, want.y) and traj.max_energy_error == want.max_energy_error
@@ -188,13 +216,24 @@ def test_cli_output_reads_back_as_a_trajectory(tmp_path: Path) -> None:
         (("run", "kepler", "--length", "2", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "10", "-o", "x.npz"),
          ("--length does not apply to kepler",)),
         (("run", "two-body", "--state", "0,0,0,0,0,0,0,0,0,0,0,0", "--dt", "0.1", "--steps", "1", "-o", "x.npz"),
-         ("--m1", "--m2")),
-        (("run", "kepler", "--state", "1,0,0", "--dt", "0.1", "--steps", "10", "-o", "x.npz"), ("y0", "(3,)")),
+         ("--m1 and --m2 are required",)),
+        (("run", "kepler", "--state", "1,0,0", "--dt", "0.1", "--steps", "10", "-o", "x.npz"),
+         ("--state takes 6", "x,y,z,vx,vy,vz", "got 3")),
         (("run", "kepler", "--state", "1,0,x", "--dt", "0.1", "--steps", "10", "-o", "x.npz"), ("--state",)),
-        (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0", "--steps", "10", "-o", "x.npz"), ("dt",)),
+        (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0", "--steps", "10", "-o", "x.npz"), ("--dt:", "non-zero")),
         (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "1.5", "-o", "x.npz"), ("--steps",)),
         (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "10", "--method", "euler", "-o", "x.npz"),
-         ("method", "yoshida4")),
+         ("--method euler", "yoshida4")),
+        (("run", "kepler", "--gm", "-1", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "1", "-o", "x.npz"),
+         ("--gm -1", "positive")),
+        (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "-5", "-o", "x.npz"), ("--steps:", ">= 0")),
+        (("run", "kepler", "--state", "1,0,0,0,nan,0", "--dt", "0.1", "--steps", "1", "-o", "x.npz"), ("--state:", "finite")),
+        (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "1", "--save-every", "0", "-o", "x.npz"),
+         ("--save-every:",)),
+        (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "1e-3", "--steps", "1e12", "--save-every", "1", "-o", "x.npz"),
+         ("max_output_bytes", ".zarr")),
+        (("run", "kepler", "--input", "nofile.npy", "--dt", "0.1", "--steps", "1", "-o", "x.npz"),
+         ("--input nofile.npy: no such file",)),
         (("run", "simple-pendulum", "--elements", "1,0,0,0,0,0", "--dt", "0.1", "--steps", "1", "-o", "x.npz"),
          ("--elements is for kepler",)),
         (("run", "kepler", "--elements", "1,1.5,0,0,0,0", "--dt", "0.1", "--steps", "1", "-o", "x.npz"), ("a, e",)),
@@ -202,13 +241,14 @@ def test_cli_output_reads_back_as_a_trajectory(tmp_path: Path) -> None:
         (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "1", "-o", "no/such/dir/x.npz"),
          ("does not exist",)),
         (("run", "kepler", "--state", "1,0,0,0,1,0", "--dt", "0.1", "--steps", "1", "--checkpoint", "c.ckpt", "-o", "x.npz"),
-         ("checkpoint_every",)),
+         ("--checkpoint-every:",)),
         (("run", "--resume", "missing.ckpt", "-o", "x.npz"), ("missing.ckpt",)),
         (("run", "--resume", "missing.ckpt", "--dt", "1", "-o", "x.npz"), ("drop --dt",)),
         (("run", "-o", "x.npz"), ("name a system",)),
-        (("demo", "--e", "1.2"), ("e:",)),
+        (("demo", "--e", "1.2"), ("--e:",)),
+        (("plot", "missing.npz", "-o", "x.xyz"), ("-o x.xyz", ".png")),
         (("demo", "--bogus"), ("unrecognized arguments: --bogus",)),
-        (("plot", "missing.npz", "-o", "x.png"), ("missing.npz",)),
+        (("plot", "missing.npz", "-o", "x.png"), ("missing.npz: no such file",)),
     ],
 )
 def test_user_mistakes_are_one_line_with_exit_code_2(
@@ -227,13 +267,96 @@ def test_user_mistakes_are_one_line_with_exit_code_2(
 @pytest.mark.parametrize(
     "args, needles",
     [
-        (("run", "kepler", "--state", "1,0,0", "--dt", "0.1", "--steps", "10", "-o", "x.npz"), ("y0", "(3,)")),
+        (("run", "kepler", "--state", "1,0,0", "--dt", "0.1", "--steps", "10", "-o", "x.npz"), ("--state", "got 3")),
         (("demo", "--bogus"), ("unrecognized arguments: --bogus",)),
         (("frobnicate",), ("invalid choice",)),
     ],
 )
 def test_user_mistakes_from_the_real_entry_point(tmp_path: Path, args: tuple[str, ...], needles: tuple[str, ...]) -> None:
     assert_usage_error(keplerfast(*args, cwd=tmp_path), *needles)
+
+
+INPUT_FILES = {
+    "bool": np.ones((3, 6), dtype=bool),
+    "complex": np.ones((3, 6), dtype=complex),
+    "string": np.full((3, 6), "1.0"),
+    "structured": np.zeros(3, dtype=[("x", float), ("y", float)]),
+    "wrong-shape": np.ones((3, 4)),
+    "empty": np.ones((0, 6)),
+    "non-finite": np.array([[1.0, 0, 0, 0, np.inf, 0]]),
+}
+
+
+@pytest.mark.parametrize("kind", [*INPUT_FILES, "objects", "npz", "not-npy", "directory"])
+def test_odd_input_files_are_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                      capsys: pytest.CaptureFixture[str], kind: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "states.npy"
+    if kind in INPUT_FILES:
+        np.save(path, INPUT_FILES[kind])
+    elif kind == "objects":
+        np.save(path, np.array([None] * 6, dtype=object), allow_pickle=True)
+    elif kind == "npz":
+        np.savez(path.with_suffix(".npz"), a=np.ones((3, 6)))
+        path.with_suffix(".npz").rename(path)
+    elif kind == "not-npy":
+        path.write_text("1,0,0,0,1,0\n")
+    else:
+        path.mkdir()
+    code = cli.main(["run", "kepler", "--input", str(path), "--dt", "0.1", "--steps", "1", "-o", "x.npz"])
+    captured = capsys.readouterr()
+    assert_usage_error(subprocess.CompletedProcess([], code, captured.out, captured.err), f"--input {path}:")
+    assert not (tmp_path / "x.npz").exists()
+
+
+def foreign_files(tmp_path: Path, good: Path) -> dict[str, Path]:
+    """Files that `plot` must refuse in one line: each a damaged or foreign version of `good`."""
+    arrays = dict(np.load(good))
+    meta = json.loads(str(arrays["metadata"]))
+    files: dict[str, Path] = {}
+
+    def variant(name: str, **changes: object) -> None:
+        path = tmp_path / f"{name}.npz"
+        np.savez(path, **{k: v for k, v in {**arrays, **changes}.items() if v is not None})
+        files[name] = path
+
+    variant("no-metadata", metadata=None)
+    variant("metadata-not-json", metadata=np.array("{not json"))
+    variant("metadata-a-list", metadata=np.array("[1, 2]"))
+    variant("other-format", metadata=np.array(json.dumps({**meta, "format": "other"})))
+    variant("future-version", metadata=np.array(json.dumps({**meta, "format_version": 99})))
+    variant("unknown-system", metadata=np.array(json.dumps({**meta, "system_class": "Pendulum3D"})))
+    variant("bad-parameters", metadata=np.array(json.dumps({**meta, "parameters": {"gm": -1.0}})))
+    variant("no-method", metadata=np.array(json.dumps({k: v for k, v in meta.items() if k != "method"})))
+    variant("steps-a-string", metadata=np.array(json.dumps({**meta, "steps": "many"})))
+    variant("no-y", y=None)
+    variant("y-wrong-dim", y=arrays["y"][..., :4])
+    variant("y-of-strings", y=arrays["y"].astype(str))
+    variant("t-wrong-length", t=arrays["t"][:-1])
+    variant("final-wrong-shape", final=arrays["final"][:3])
+    variant("status-numbers", status=np.array(0))
+    variant("no-stop-step", stop_step=None)
+    (tmp_path / "picture.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(100))
+    files["a-png"] = tmp_path / "picture.png"
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    files["a-npy"] = tmp_path / "array.npy"
+    return files
+
+
+def test_plot_validates_the_file_it_reads(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    good = tmp_path / "good.npz"
+    assert cli.main(["run", "kepler", "--state", "1,0,0,0,1.1,0", "--dt", "0.01", "--steps", "50", "--save-every",
+                     "5", "--monitor", "-o", str(good)]) == 0
+    capsys.readouterr()
+    for name, path in foreign_files(tmp_path, good).items():
+        code = cli.main(["plot", str(path), "-o", "x.png"])
+        captured = capsys.readouterr()
+        assert_usage_error(subprocess.CompletedProcess([name], code, captured.out, captured.err), str(path))
+        with pytest.raises(runfile.RunFileError):
+            runfile.read(path)
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_resume_of_a_damaged_checkpoint_is_a_usage_error(tmp_path: Path) -> None:
@@ -243,7 +366,7 @@ def test_resume_of_a_damaged_checkpoint_is_a_usage_error(tmp_path: Path) -> None
 
 def test_plot_of_a_file_that_is_not_a_run_output(tmp_path: Path) -> None:
     np.savez(tmp_path / "other.npz", a=np.zeros(3))
-    assert_usage_error(keplerfast("plot", "other.npz", "-o", "x.png", cwd=tmp_path), "not a keplerfast run output")
+    assert_usage_error(keplerfast("plot", "other.npz", "-o", "x.png", cwd=tmp_path), "not a keplerfast run file")
 
 
 def test_plot_command_writes_a_png(tmp_path: Path) -> None:
@@ -254,7 +377,9 @@ def test_plot_command_writes_a_png(tmp_path: Path) -> None:
         result = keplerfast("plot", out, "--kind", kind, "-o", png)
         assert result.returncode == 0, result.stderr
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert_usage_error(keplerfast("plot", out, "--kind", "phase", "-o", tmp_path / "p.png"), "pendulums")
+    assert_usage_error(keplerfast("plot", out, "--kind", "phase", "-o", tmp_path / "p.png"),
+                       "--kind phase is drawn for simple-pendulum and spherical-pendulum runs", "is a kepler run")
+    assert_usage_error(keplerfast("plot", out, "--orbit", "5", "-o", tmp_path / "p.png"), "--orbit 5", "holds 1 orbit")
     assert_usage_error(keplerfast("plot", out, out, "--kind", "orbit", "-o", tmp_path / "p.png"), "one file")
 
 
@@ -366,7 +491,7 @@ def test_ctrl_c_writes_the_run_so_far_and_exits_130(tmp_path: Path) -> None:
             child.kill()
     assert child.returncode == 130, stderr
     assert "interrupted at step" in stderr and "Traceback" not in stderr
-    traj, meta = cli.read_output(out)
+    traj, meta = runfile.read(out)
     assert meta["interrupted"] is True and traj.interrupted
     assert 0 < traj.steps < 200_000_000 and traj.t[-1] == traj.steps * 1e-3
     assert np.array_equal(traj.y[-1], traj.final)

@@ -1,19 +1,18 @@
 """The `keplerfast` command (also `python -m keplerfast`): `demo`, `run`, `plot` and
-`bench`. A user's mistake is reported as one line on stderr, `keplerfast: error: ...`,
-with exit status 2 and no traceback."""
+`bench`, each with `--help` and examples. A user's mistake is reported as one line on
+stderr, `keplerfast: error: ...`, naming the flag or file at fault and what was expected,
+with exit status 2 and no traceback. The public interface behind it is described in the
+project's docs (docs/api.md and docs/cli.md)."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import importlib.util
-import json
-import os
+import re
 import subprocess
 import sys
 import textwrap
-import zipfile
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
@@ -21,17 +20,16 @@ import numpy as np
 
 import keplerfast as kf
 
-from . import _catalog
-from .checkpoint import atomic_file
+from . import _catalog, runfile
+from ._display import view
 from .simulation import Trajectory
 from .systems import System
 
 PROG = "keplerfast"
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
-OUTPUT_FORMAT = "keplerfast-run"
-OUTPUT_VERSION = 1
 PLOT_KINDS = ("orbit", "energy", "potential", "phase")
+INSTALL_PLOT = 'pip install "keplerfast[plot]" (in a source checkout: pip install ".[plot]")'
 
 
 class UsageError(Exception):
@@ -51,17 +49,40 @@ def _systems() -> dict[str, type[System]]:
     return {_catalog.cli_name(cls): cls for cls in _catalog.system_classes().values()}
 
 
-def _floats(count: int | None = None) -> Any:
-    def parse(text: str) -> np.ndarray:
-        try:
-            values = np.array([float(v) for v in text.replace(" ", "").split(",")])
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-        if count is not None and len(values) != count:
-            raise argparse.ArgumentTypeError(f"expected {count} comma-separated numbers, got {len(values)}")
-        return values
+def _flag(field: str) -> str:
+    return "--" + field.replace("_", "-")
 
-    return parse
+
+def _init_fields(cls: type[System]) -> list[dataclasses.Field[Any]]:
+    return [f for f in dataclasses.fields(cls) if f.init]
+
+
+def _required(f: dataclasses.Field[Any]) -> bool:
+    return f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+
+
+#: A value that starts with a minus sign and is a number or a list of numbers
+#: (-1, -1e-3, -.5, -1,0,2, -inf): argparse would take it for an option.
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d|inf|nan)[\w.,+\-]*$", re.IGNORECASE)
+
+
+def _join_negative_values(argv: Sequence[str]) -> list[str]:
+    """`--state -1,0` → `--state=-1,0`, so negative numbers work as values."""
+    joined: list[str] = []
+    for arg in argv:
+        if joined and _NEGATIVE_VALUE.match(arg) and joined[-1].startswith("-") and "=" not in joined[-1] \
+                and not _NEGATIVE_VALUE.match(joined[-1]) and joined[-1] != "--":
+            joined[-1] = f"{joined[-1]}={arg}"
+        else:
+            joined.append(arg)
+    return joined
+
+
+def _floats(text: str) -> np.ndarray:
+    try:
+        return np.array([float(v) for v in text.replace(" ", "").split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
 def _whole(text: str) -> int:
@@ -83,14 +104,16 @@ def _subparser(sub: Any, name: str, summary: str, description: str, examples: st
     return sub.add_parser(
         name,
         help=summary,
-        description=textwrap.fill(description, 88),
+        description="\n\n".join(textwrap.fill(part, 88) for part in description.split("\n\n")),
         epilog="example:\n" + examples,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         allow_abbrev=False,
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(run_system: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line; `run_system` specialises `run`'s options and help to one
+    system (`keplerfast run two-body --help`)."""
     parser = _Parser(
         prog=PROG,
         description="Symplectic integration of the pendulums and the Kepler problem (Rust core).",
@@ -99,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
             "  keplerfast demo\n"
             "  keplerfast run kepler --elements 1,0.6,0,0,0,0 --dt 1e-3 --steps 1e6 --save-every 1000 -o orbit.npz\n"
             "  keplerfast plot orbit.npz --kind orbit -o orbit.png\n"
-            "Each command has its own --help."
+            "Each command has its own --help; the documentation's docs/cli.md and docs/api.md tell more."
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         allow_abbrev=False,
@@ -107,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"{PROG} {kf.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_demo(sub)
-    _add_run(sub)
+    _add_run(sub, run_system)
     _add_plot(sub)
     _add_bench(sub)
     return parser
@@ -142,7 +165,10 @@ def _add_demo(sub: Any) -> None:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from . import demo
 
-    rows = demo.run(steps=args.steps, e=args.e, methods=args.methods)
+    try:
+        rows = demo.run(steps=args.steps, e=args.e, methods=args.methods)
+    except (TypeError, ValueError) as exc:
+        raise _reworded(exc, "demo", {"steps": "--steps", "e": "--e", "methods": "--methods"}) from None
     print(demo.format_table(rows, e=args.e))
     print(f"\nsteps/s: one orbit on one core, unmonitored (SIMD: {kf.simd_level()}); errors from a monitored run.")
     return 0
@@ -154,40 +180,88 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 _RUN_DEFINITION = ("system", "state", "elements", "input", "method", "dt", "steps", "save_every",
                    "monitor", "checkpoint", "checkpoint_every")
 
+#: The library's argument names as the command line spells them.
+_RUN_FLAGS = {"dt": "--dt", "steps": "--steps", "save_every": "--save-every", "method": "--method",
+              "threads": "--threads", "checkpoint": "--checkpoint", "checkpoint_every": "--checkpoint-every",
+              "out": "-o"}
 
-def _add_run(sub: Any) -> None:
+
+def _layout(cls: type[System]) -> str:
+    return ",".join(view(cls).state)
+
+
+def _parameters_in_words(cls: type[System]) -> str:
+    parts = []
+    for f in _init_fields(cls):
+        if _required(f):
+            parts.append(f"{_flag(f.name)} (required)")
+        else:
+            parts.append(f"{_flag(f.name)} (default {'none' if f.default is None else f.default})")
+    return ", ".join(parts)
+
+
+def _systems_table() -> str:
+    lines = ["systems (keplerfast run SYSTEM --help shows one):"]
+    for name, cls in sorted(_systems().items()):
+        lines.append(f"  {name:<19} state {_layout(cls)}")
+        lines.append(f"  {'':<19} {_parameters_in_words(cls)}")
+    return "\n".join(lines)
+
+
+def _add_run(sub: Any, run_system: str | None) -> None:
     systems = _systems()
-    p = _subparser(
-        sub,
-        "run",
-        "integrate a system from given initial conditions and write an .npz",
-        "Integrate a system and write one .npz holding t, y, final, status, the energy and "
-        "angular-momentum errors, the monitored maxima and the run's metadata as JSON "
-        "(arrays load with numpy.load; metadata: json.loads(str(f['metadata']))). A value "
-        "starting with a minus sign is written --state=-1,0.",
-        "  keplerfast run kepler --gm 1 --elements 1,0.6,0.1,0,0,0 --dt 1e-3 --steps 1e6 \\\n"
-        "      --save-every 1000 --monitor --checkpoint run.ckpt --checkpoint-every 100000 -o orbit.npz\n"
-        "  keplerfast run simple-pendulum --length 2 --state 3,0 --dt 1e-3 --steps 1e5 --save-every 10 -o p.npz\n"
-        "  keplerfast run --resume run.ckpt -o orbit.npz",
-    )
-    p.add_argument("system", nargs="?", choices=sorted(systems), help="the system to integrate")
+    cls = systems.get(run_system) if run_system is not None else None
+    if cls is None:
+        about = ("Integrate a system and write its saved states, final states, statuses, energy and "
+                 "angular-momentum errors and the run's metadata to an .npz, or to a Zarr store when "
+                 "the output path ends in .zarr (the zarr extra). Negative numbers work as values "
+                 "(--state -1,0 or --state=-1,0).")
+        examples = (
+            "  keplerfast run kepler --gm 1 --elements 1,0.6,0.1,0,0,0 --dt 1e-3 --steps 1e6 \\\n"
+            "      --save-every 1000 --monitor --checkpoint run.ckpt --checkpoint-every 100000 -o orbit.npz\n"
+            "  keplerfast run simple-pendulum --length 2 --state -1,0 --dt 1e-3 --steps 1e5 --save-every 10 -o p.npz\n"
+            "  keplerfast run --resume run.ckpt -o orbit.npz"
+        )
+    else:
+        v = view(cls)
+        about = (f"Integrate the {v.title} ({run_system}) and write the run to an .npz, or to a Zarr store "
+                 f"when the output path ends in .zarr. Its state has {cls.dim} values, "
+                 f"{_layout(cls)}. Its parameters: {_parameters_in_words(cls)}.")
+        first = ",".join(["1"] + ["0"] * (cls.dim - 1))
+        required = " ".join(f"{_flag(f.name)} 1" for f in _init_fields(cls) if _required(f))
+        examples = f"  keplerfast run {run_system} {required + ' ' if required else ''}--state {first} --dt 1e-3 " \
+                   f"--steps 1e4 --save-every 10 -o run.npz"
+    p = _subparser(sub, "run", "integrate a system from given initial conditions and write the run to a file",
+                   about, examples)
+    if cls is None:
+        p.epilog = _systems_table() + "\n\n" + (p.epilog or "")
+    p.add_argument("system", nargs="?", choices=sorted(systems), metavar="SYSTEM",
+                   help="the system to integrate: " + ", ".join(sorted(systems)))
     owners: dict[str, list[str]] = {}
-    for name, cls in systems.items():
-        for f in dataclasses.fields(cls):
-            if f.init:
-                owners.setdefault(f.name, []).append(name)
-    params = p.add_argument_group("system parameters (default: the system's own)")
-    for field, names in owners.items():
-        params.add_argument(f"--{field.replace('_', '-')}", dest=f"param_{field}", type=float, metavar="X",
-                            help="of " + ", ".join(names))
+    for name, c in systems.items():
+        for f in _init_fields(c):
+            owners.setdefault(f.name, []).append(name)
+    if cls is None:
+        params = p.add_argument_group("system parameters (keplerfast run SYSTEM --help: which are required)")
+        for field, names in owners.items():
+            params.add_argument(_flag(field), dest=f"param_{field}", type=float, metavar="X", help="of " + ", ".join(names))
+    else:
+        params = p.add_argument_group(f"parameters of {run_system}")
+        for f in _init_fields(cls):
+            default = "required" if _required(f) else f"default {'none' if f.default is None else f.default}"
+            params.add_argument(_flag(f.name), dest=f"param_{f.name}", type=float, metavar="X", help=default)
     initial = p.add_argument_group("initial conditions (one of)").add_mutually_exclusive_group()
-    initial.add_argument("--state", type=_floats(), metavar="V,V,...",
-                         help="one state, the system's state vector (e.g. x,y,z,vx,vy,vz for kepler)")
-    initial.add_argument("--elements", type=_floats(6), metavar="A,E,I,RAAN,ARGP,NU",
-                         help="kepler only: semi-major axis, eccentricity, angles in radians")
-    initial.add_argument("--input", type=Path, metavar="FILE", help="a batch of states (n, dim) from .npy or .csv")
+    state_help = ("one state: " + (f"{cls.dim} values {_layout(cls)}" if cls is not None
+                                    else "the system's state vector (x,y,z,vx,vy,vz for kepler)"))
+    initial.add_argument("--state", type=_floats, metavar=_layout(cls) if cls is not None else "V,V,...",
+                         help=state_help)
+    if cls is None or cls.__name__ == "Kepler":
+        initial.add_argument("--elements", type=_floats, metavar="A,E,I,RAAN,ARGP,NU",
+                             help="kepler only: semi-major axis, eccentricity, angles in radians")
+    initial.add_argument("--input", type=Path, metavar="FILE",
+                         help="a batch of states (n, dim) of real numbers, from .npy or .csv")
     run = p.add_argument_group("integration")
-    run.add_argument("--method", help="integration method (default yoshida4)")
+    run.add_argument("--method", help="integration method (default yoshida4; an unknown one lists the valid ones)")
     run.add_argument("--dt", type=float, help="time step (negative integrates backwards)")
     run.add_argument("--steps", type=_whole, help="number of steps")
     run.add_argument("--save-every", type=_whole, help="keep the state every K steps (default: first and last)")
@@ -199,52 +273,100 @@ def _add_run(sub: Any) -> None:
     run.add_argument("--resume", type=Path, metavar="PATH", help="finish the run checkpointed at PATH")
     run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                      help="progress bar (default: when stdout is a terminal and tqdm is installed)")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.npz", help="the output file")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT",
+                   help="the output: an .npz file, or a Zarr store (a directory) ending in .zarr")
     p.set_defaults(handler=_cmd_run)
+
+
+def _reworded(exc: Exception, where: str, flags: dict[str, str]) -> UsageError:
+    """The library's message with its argument name replaced by the flag that set it
+    (`dt: must be non-zero` → `run: --dt: must be non-zero`)."""
+    text = " ".join(str(exc).split())
+    name, sep, rest = text.partition(": ")
+    if sep and name in flags:
+        return UsageError(f"{where}: {flags[name]}: {rest}")
+    return UsageError(f"{where}: {text}")
 
 
 def _build_system(args: argparse.Namespace) -> System:
     name = args.system
     cls = _systems()[name]
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in _init_fields(cls)}
+    where = f"run {name}"
     given = {k[len("param_") :]: v for k, v in vars(args).items() if k.startswith("param_") and v is not None}
     stray = sorted(set(given) - set(fields))
     if stray:
-        own = ", ".join("--" + f.replace("_", "-") for f in fields)
-        raise UsageError(f"run: {', '.join('--' + s.replace('_', '-') for s in stray)} does not apply to {name} "
-                         f"(its parameters: {own})")
-    missing = [f for f, spec in fields.items() if f not in given
-               and spec.default is dataclasses.MISSING and spec.default_factory is dataclasses.MISSING]
+        raise UsageError(f"{where}: {', '.join(_flag(s) for s in stray)} does not apply to {name} "
+                         f"(its parameters: {', '.join(_flag(f) for f in fields)})")
+    missing = [f for f, spec in fields.items() if f not in given and _required(spec)]
     if missing:
-        raise UsageError(f"run: {name} needs {', '.join('--' + m.replace('_', '-') for m in missing)}")
-    return cls(**given)
+        raise UsageError(f"{where}: {' and '.join(_flag(m) for m in missing)} "
+                         f"{'is' if len(missing) == 1 else 'are'} required (no default)")
+    try:
+        return cls(**given)
+    except (TypeError, ValueError) as exc:
+        raise _reworded(exc, where, {f: f"{_flag(f)} {given[f]:g}" for f in given}) from None
 
 
-def _initial_states(args: argparse.Namespace, system: System) -> np.ndarray:
+def _initial_states(args: argparse.Namespace, system: System) -> tuple[np.ndarray, str]:
+    """The initial states and the flag they came from."""
+    where, layout = f"run {args.system}", _layout(type(system))
     if args.state is not None:
-        return args.state
-    if args.elements is not None:
+        if len(args.state) != system.dim:
+            raise UsageError(f"{where}: --state takes {system.dim} comma-separated values ({layout}), "
+                             f"got {len(args.state)}")
+        return args.state, "--state"
+    if getattr(args, "elements", None) is not None:
         if not isinstance(system, kf.Kepler):
-            raise UsageError(f"run: --elements is for kepler; give {args.system} a --state or an --input file")
-        return kf.state_from_elements(system.gm, *args.elements)
+            raise UsageError(f"{where}: --elements is for kepler; give {args.system} a --state or an --input file")
+        if len(args.elements) != 6:
+            raise UsageError(f"{where}: --elements takes 6 values (a,e,inclination,raan,arg_peri,true_anomaly), "
+                             f"got {len(args.elements)}")
+        try:
+            return kf.state_from_elements(system.gm, *args.elements), "--elements"
+        except (TypeError, ValueError) as exc:
+            raise UsageError(f"{where}: --elements: {' '.join(str(exc).split())}") from None
     if args.input is not None:
-        return _read_states(args.input)
-    raise UsageError("run: give the initial conditions: --state, --elements or --input")
+        return _read_states(args.input, system, where), "--input"
+    raise UsageError(f"{where}: give the initial conditions: --state {layout}, "
+                     + ("--elements or --input FILE" if isinstance(system, kf.Kepler) else "or --input FILE"))
 
 
-def _read_states(path: Path) -> np.ndarray:
+def _read_states(path: Path, system: System, where: str) -> np.ndarray:
+    """States `(n, dim)` (or one `(dim,)`) of real numbers from a .npy or .csv file."""
+    flag = f"{where}: --input {path}"
+    if not path.exists():
+        raise UsageError(f"{flag}: no such file")
+    if path.is_dir():
+        raise UsageError(f"{flag}: is a directory; expected a .npy or .csv file")
     suffix = path.suffix.lower()
     if suffix == ".npy":
         try:
-            return np.load(path, allow_pickle=False)
-        except ValueError as exc:
-            raise UsageError(f"run: --input {path}: not a numeric .npy array ({exc})") from None
-    if suffix in (".csv", ".txt"):
+            data = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError):
+            raise UsageError(f"{flag}: not a .npy array of numbers (a damaged file, or one holding Python objects)") from None
+        if not isinstance(data, np.ndarray):
+            raise UsageError(f"{flag}: an .npz archive; expected one .npy array of states")
+    elif suffix in (".csv", ".txt"):
         try:
-            return np.loadtxt(path, delimiter=",", ndmin=2)
-        except ValueError as exc:
-            raise UsageError(f"run: --input {path}: expected rows of comma-separated numbers ({exc})") from None
-    raise UsageError(f"run: --input {path}: expected a .npy or .csv file")
+            data = np.loadtxt(path, delimiter=",", ndmin=2)
+        except ValueError:
+            raise UsageError(f"{flag}: expected rows of {system.dim} comma-separated numbers") from None
+    else:
+        raise UsageError(f"{flag}: expected a .npy or .csv file")
+    if data.dtype.fields is not None or data.dtype.kind not in "fiu":
+        what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "V": "records",
+                "O": "objects", "M": "dates", "m": "time spans"}.get(data.dtype.kind, f"dtype {data.dtype}")
+        if data.dtype.fields is not None:
+            what = "records (a structured array)"
+        raise UsageError(f"{flag}: holds {what}; expected real numbers, states of shape (n, {system.dim})")
+    if data.ndim not in (1, 2) or data.shape[-1] != system.dim or data.size == 0:
+        raise UsageError(f"{flag}: expected states of shape (n, {system.dim}) ({_layout(type(system))}), "
+                         f"got shape {data.shape}")
+    if not np.isfinite(data).all():
+        bad = np.argwhere(~np.isfinite(np.atleast_2d(data)))[0]
+        raise UsageError(f"{flag}: every value must be finite; row {bad[0]}, column {bad[1]} is not")
+    return data.astype(np.float64)
 
 
 def _want_progress(flag: bool | None) -> bool:
@@ -258,7 +380,7 @@ def _writable(path: Path, option: str) -> None:
     directory = path.parent
     if not directory.is_dir():
         raise UsageError(f"{option} {path}: the directory {directory} does not exist")
-    if path.is_dir():
+    if path.is_dir() and path.suffix != ".zarr":
         raise UsageError(f"{option} {path}: is a directory")
 
 
@@ -266,15 +388,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _writable(args.output, "run: -o")
     progress = _want_progress(args.progress)
     if args.resume is not None:
-        given = [name for name in _RUN_DEFINITION if getattr(args, name) is not None]
+        given = [name for name in _RUN_DEFINITION if getattr(args, name, None) is not None]
         given += [k for k, v in vars(args).items() if k.startswith("param_") and v is not None]
         if given:
-            options = ", ".join(g if g == "system" else "--" + g.removeprefix("param_").replace("_", "-") for g in given)
+            options = ", ".join(g if g == "system" else _flag(g.removeprefix("param_")) for g in given)
             raise UsageError(f"run: --resume takes the run from its checkpoint; drop {options}")
+        if not args.resume.exists():
+            raise UsageError(f"run: --resume {args.resume}: no such checkpoint")
         from .checkpoint import read_file
 
-        meta, _ = read_file(args.resume)
-        traj = kf.resume(args.resume, progress=progress, threads=args.threads)
+        try:
+            meta, _ = read_file(args.resume)
+            traj = kf.resume(args.resume, progress=progress, threads=args.threads)
+        except (TypeError, ValueError) as exc:
+            raise _reworded(exc, f"run: --resume {args.resume}", {"threads": "--threads"}) from None
         run = meta.get("run", {})
         settings = {"requested_steps": run.get("steps"), "save_every": run.get("save_every"),
                     "monitor": meta.get("simulation", {}).get("monitor"), "resumed_from": str(args.resume),
@@ -282,96 +409,35 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         if args.system is None:
             raise UsageError(f"run: name a system ({', '.join(sorted(_systems()))}) or give --resume PATH")
-        if args.dt is None or args.steps is None:
-            raise UsageError("run: --dt and --steps are required")
+        where = f"run {args.system}"
+        missing = [flag for flag, value in (("--dt", args.dt), ("--steps", args.steps)) if value is None]
+        if missing:
+            raise UsageError(f"{where}: {' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} required")
         system = _build_system(args)
-        y0 = _initial_states(args, system)
-        traj = kf.integrate(
-            system, y0, args.dt, args.steps, args.method or "yoshida4", args.save_every, progress,
-            monitor=bool(args.monitor), threads=args.threads,
-            checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
-        )
+        y0, source = _initial_states(args, system)
+        method = args.method or "yoshida4"
+        if method not in system.methods:
+            raise UsageError(f"{where}: --method {method}: not a method of {args.system}; "
+                             f"valid methods are {', '.join(system.methods)}")
+        try:
+            traj = kf.integrate(
+                system, y0, args.dt, args.steps, method, args.save_every, progress,
+                monitor=bool(args.monitor), threads=args.threads,
+                checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
+            )
+        except (TypeError, ValueError) as exc:
+            if "max_output_bytes" in str(exc):
+                raise UsageError(f"{where}: {' '.join(str(exc).split())}; or write to an output ending in .zarr") from None
+            raise _reworded(exc, where, {**_RUN_FLAGS, "y0": source}) from None
         settings = {"requested_steps": args.steps, "save_every": args.save_every, "monitor": bool(args.monitor),
                     "resumed_from": None, "checkpoint": None if args.checkpoint is None else str(args.checkpoint)}
-    metadata = _metadata(traj, threads=args.threads, **settings)
-    write_output(args.output, traj, metadata)
+    metadata = runfile.metadata(traj, threads=args.threads, **settings)
+    runfile.write(args.output, traj, metadata)
     print(_summary(args.output, traj, metadata))
     if traj.interrupted:
         print(f"{PROG}: interrupted at step {traj.steps:,}; {args.output} holds the run so far", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0
-
-
-def _metadata(traj: Trajectory, **settings: Any) -> dict[str, Any]:
-    record = _catalog.to_record(traj.system)
-    return {
-        "format": OUTPUT_FORMAT,
-        "format_version": OUTPUT_VERSION,
-        "keplerfast": kf.__version__,
-        "system": _catalog.cli_name(type(traj.system)),
-        "system_class": record["class"],
-        "parameters": record["parameters"],
-        "method": traj.method,
-        "dt": traj.dt,
-        "steps": traj.steps,
-        "batch_shape": list(np.shape(traj.final)[:-1]),
-        "interrupted": traj.interrupted,
-        "simd_level": kf.simd_level(),
-        "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        **settings,
-    }
-
-
-def write_output(path: Path, traj: Trajectory, metadata: dict[str, Any]) -> None:
-    """Writes a run's arrays and metadata to one .npz, atomically."""
-    arrays: dict[str, Any] = {
-        "t": traj.t,
-        "y": traj.y,
-        "final": traj.final,
-        "status": np.asarray(traj.status),
-        "stop_step": np.asarray(traj.stop_step),
-        "energy_error": traj.energy_error(),
-        "metadata": np.array(json.dumps(metadata)),
-    }
-    if traj.system.conserved_momentum(traj.y[..., :1, :]) is not None:
-        arrays["angular_momentum_error"] = traj.angular_momentum_error()
-    if traj.max_energy_error is not None:
-        arrays["max_energy_error"] = np.asarray(traj.max_energy_error)
-        arrays["max_angular_momentum_error"] = np.asarray(traj.max_angular_momentum_error)
-    with atomic_file(Path(path)) as f:
-        np.savez(f, **arrays)
-
-
-def read_output(path: str | os.PathLike[str]) -> tuple[Trajectory, dict[str, Any]]:
-    """The Trajectory and metadata of a `keplerfast run` output file."""
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files}
-        metadata = json.loads(str(arrays["metadata"]))
-    except (ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-        raise ValueError(f"{path}: not a keplerfast run output ({exc})") from None
-    if not isinstance(metadata, dict) or metadata.get("format") != OUTPUT_FORMAT:
-        raise ValueError(f"{path}: not a keplerfast run output (no {OUTPUT_FORMAT} metadata)")
-    system = _catalog.from_record({"class": metadata["system_class"], "parameters": metadata["parameters"]})
-
-    def scalar_or_array(a: np.ndarray | None, kind: type) -> Any:
-        return None if a is None else (kind(a) if a.ndim == 0 else a)
-
-    traj = Trajectory(
-        system=system,
-        method=metadata["method"],
-        dt=metadata["dt"],
-        t=arrays["t"],
-        y=arrays["y"],
-        final=arrays["final"],
-        status=scalar_or_array(arrays["status"], str),
-        steps=metadata["steps"],
-        stop_step=scalar_or_array(arrays["stop_step"], int),
-        max_energy_error=scalar_or_array(arrays.get("max_energy_error"), float),
-        max_angular_momentum_error=scalar_or_array(arrays.get("max_angular_momentum_error"), float),
-        interrupted=metadata["interrupted"],
-    )
-    return traj, metadata
 
 
 def _summary(path: Path, traj: Trajectory, metadata: dict[str, Any]) -> str:
@@ -394,46 +460,86 @@ def _add_plot(sub: Any) -> None:
     p = _subparser(
         sub,
         "plot",
-        "draw pictures from run output files",
-        "Draw a picture from `keplerfast run` output: the orbit in its plane with the fitted "
-        "conic (orbit), the relative energy error against time, one line per file (energy), "
-        "the effective potential with the energy level and turning points (potential), or a "
-        "pendulum's phase portrait (phase). Default: energy for several files, else orbit "
-        "for the Kepler systems and phase for the pendulums. Needs matplotlib.",
+        "draw pictures from run files",
+        "Draw a picture from `keplerfast run` output (.npz or .zarr): the orbit in its plane with "
+        "the fitted conic (orbit; Kepler systems), the relative energy error against time, one "
+        "colour per file (energy), the effective potential with the energy level and turning "
+        "points (potential; spherical pendulum and Kepler systems), or a pendulum's phase "
+        "portrait (phase). Default: energy for several files, else phase for the pendulums and "
+        f"orbit for the Kepler systems. Needs matplotlib: {INSTALL_PLOT}.",
         "  keplerfast plot leapfrog.npz yoshida4.npz --kind energy -o energy.png",
     )
-    p.add_argument("files", nargs="+", type=Path, metavar="FILE.npz", help="output of keplerfast run")
+    p.add_argument("files", nargs="+", type=Path, metavar="FILE", help="output of keplerfast run (.npz or .zarr)")
     p.add_argument("--kind", choices=PLOT_KINDS, help="what to draw")
     p.add_argument("--orbit", type=_whole, default=0, metavar="INDEX", help="which orbit of a batch (flat index, default 0)")
     p.add_argument("--dpi", type=_whole, default=120, help="resolution (default 120)")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png", help="the picture file")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png",
+                   help="the picture file (.png, .pdf, .svg, ...)")
     p.set_defaults(handler=_cmd_plot)
 
 
-def _cmd_plot(args: argparse.Namespace) -> int:
+def read_run(path: Path) -> tuple[Trajectory, dict[str, Any]]:
+    """The Trajectory and metadata of a run file (.npz) or store (.zarr)."""
+    if path.suffix == ".zarr" or (path.is_dir() and (path / "zarr.json").exists()):
+        from . import store
+
+        return store.read(path)
+    return runfile.read(path)
+
+
+def _systems_with(kind: str) -> str:
     from . import plot
 
+    names = [name for name, cls in sorted(_systems().items()) if kind in plot.kinds(cls)]
+    return " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    try:
+        from . import plot
+
+        plot._axes(None)
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise UsageError(f"plot: needs matplotlib: {INSTALL_PLOT}") from None
     _writable(args.output, "plot: -o")
-    trajs = [read_output(f)[0] for f in args.files]
-    kind = args.kind or _default_kind(trajs)
-    if kind != "energy" and len(trajs) > 1:
-        raise UsageError(f"plot: --kind {kind} draws one file, got {len(trajs)}")
+    formats = Figure().canvas.get_supported_filetypes()
+    suffix = args.output.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise UsageError(f"plot: -o {args.output}: cannot write .{suffix or ' (no extension)'} pictures; "
+                         f"use one of {', '.join('.' + f for f in sorted(formats))}")
+    runs = []
+    for path in args.files:
+        try:
+            runs.append((path, read_run(path)[0]))
+        except ValueError as exc:
+            raise UsageError(f"plot: {' '.join(str(exc).split())}") from None
+    if args.kind is None:
+        kind = "energy" if len(runs) > 1 else plot.kinds(runs[0][1].system)[0]
+    else:
+        kind = args.kind
+    if kind != "energy" and len(runs) > 1:
+        raise UsageError(f"plot: --kind {kind} draws one file, got {len(runs)} (--kind energy compares several)")
+    for path, traj in runs:
+        if kind not in plot.kinds(traj.system):
+            raise UsageError(f"plot: --kind {kind} is drawn for {_systems_with(kind)} runs; {path} is a "
+                             f"{_catalog.cli_name(type(traj.system))} run (its kinds: {', '.join(plot.kinds(traj.system))})")
+    traj = runs[0][1]
+    count = plot.n_orbits(traj)
+    if not 0 <= args.orbit < count:
+        which = "--orbit 0" if count == 1 else f"--orbit 0 to {count - 1}"
+        raise UsageError(f"plot: --orbit {args.orbit}: {runs[0][0]} holds {count:,} orbit{'s' if count != 1 else ''} ({which})")
     if kind == "energy":
-        fig = plot.energy_error(trajs)
+        fig = plot.energy_error([t for _, t in runs])
     else:
         draw = {"orbit": plot.orbit, "potential": plot.effective_potential, "phase": plot.phase_portrait}[kind]
-        fig = draw(trajs[0], index=args.orbit)
+        try:
+            fig = draw(traj, index=args.orbit)
+        except ValueError as exc:
+            raise UsageError(f"plot: --kind {kind} of {runs[0][0]}: {' '.join(str(exc).split()).removeprefix('traj: ')}") from None
     fig.savefig(args.output, dpi=args.dpi)
     print(f"wrote {args.output}")
     return 0
-
-
-def _default_kind(trajs: Sequence[Trajectory]) -> str:
-    from .systems import SimplePendulum, SphericalPendulum
-
-    if len(trajs) > 1:
-        return "energy"
-    return "phase" if isinstance(trajs[0].system, (SimplePendulum, SphericalPendulum)) else "orbit"
 
 
 # --- bench -----------------------------------------------------------------------------
@@ -476,23 +582,52 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 # --- entry point -----------------------------------------------------------------------
 
 
+def _run_system(argv: Sequence[str]) -> str | None:
+    """The system named after `run` (its first positional argument), if any."""
+    if not argv or argv[0] != "run":
+        return None
+    systems = _systems()
+    return next((a for a in argv[1:] if a in systems), None)
+
+
+def _unrecognized(args: argparse.Namespace, extra: Sequence[str]) -> str:
+    if args.command == "run" and args.system is not None:
+        fields = [f.name for f in _init_fields(_systems()[args.system])]
+        others = {_flag(f.name) for c in _systems().values() for f in _init_fields(c)}
+        stray = [e.split("=")[0] for e in extra if e.split("=")[0] in others]
+        if any(e.split("=")[0] == "--elements" for e in extra):
+            return f"run {args.system}: --elements is for kepler; give {args.system} a --state or an --input file"
+        if stray:
+            return (f"run {args.system}: {', '.join(stray)} does not apply to {args.system} "
+                    f"(its parameters: {', '.join(_flag(f) for f in fields)})")
+    return f"{args.command}: unrecognized arguments: {' '.join(extra)}"
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:
+        return f"{exc.filename}: {exc.strerror.lower()}"
+    if isinstance(exc, MemoryError):
+        return f"not enough memory for this run ({exc or 'allocation failed'}); integrate fewer orbits or save fewer states"
+    return " ".join(str(exc).split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The console script `keplerfast`; returns the exit status."""
-    args_list = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
+    args_list = _join_negative_values(sys.argv[1:] if argv is None else argv)
     try:
+        parser = build_parser(_run_system(args_list))
         # Unknown arguments are the harness's for `bench` and a mistake for the rest.
         args, extra = parser.parse_known_args(args_list)
         if args.command == "bench":
             args.passthrough = extra
         elif extra:
-            raise UsageError(f"{args.command}: unrecognized arguments: {' '.join(extra)}")
+            raise UsageError(_unrecognized(args, extra))
         return int(args.handler(args))
-    except (UsageError, ValueError, OSError, ImportError) as exc:
-        # UsageError: the command line; ValueError/CheckpointError: the library's input
-        # checks; OSError: files; ImportError: a missing optional extra.
-        message = " ".join(str(exc).split())
-        print(f"{PROG}: error: {message}", file=sys.stderr)
+    except (UsageError, ValueError, TypeError, OSError, ImportError, MemoryError) as exc:
+        # UsageError: the command line and its files; ValueError/TypeError: the library's
+        # input checks (each names its argument); OSError: files the system refused;
+        # ImportError: a missing optional extra; MemoryError: a run too big for the machine.
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)

@@ -1,6 +1,6 @@
 """The main job on built-in defaults: one eccentric Kepler orbit integrated for many
 periods by each method, checked against the exact solution. `keplerfast demo` prints
-`format_table(run())`."""
+`format_table(run())`; any method of `kf.Kepler().methods` may be compared."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _validation as check
 from .analytic import kepler_period, propagate_kepler, state_from_elements
-from .simulation import TIME_TRANSFORMED_METHODS, integrate
+from .simulation import integrate
 from .systems import Kepler
 
 METHODS = ("leapfrog", "yoshida4", "yoshida6", "yoshida8", "rk4")
@@ -63,16 +63,15 @@ def run(
     if not methods or unknown:
         raise ValueError(f"methods: unknown or missing method(s) {unknown}; valid methods are {', '.join(valid)}")
     dt = period / steps_per_orbit
-    exact = propagate_kepler(system.gm, y0, steps * dt)
     rows = []
     for method in methods:
         start = time.perf_counter()
         integrate(system, y0, dt, steps, method)
         seconds = time.perf_counter() - start
         traj = integrate(system, y0, dt, steps, method, monitor=True)
-        # A time-transformed method's dt is a step in its own time: compare at the
-        # physical time it reached.
-        reference = propagate_kepler(system.gm, y0, traj.t[-1]) if method in TIME_TRANSFORMED_METHODS else exact
+        # At the time the run reached: steps × dt, or for a time-transformed method (whose
+        # dt is a step in its own time) the physical time it carried along.
+        reference = propagate_kepler(system.gm, y0, float(np.asarray(traj.t)[-1]))
         rows.append(
             DemoRow(
                 method=method,
@@ -90,15 +89,16 @@ def run(
 def format_table(rows: Sequence[DemoRow], e: float = ECCENTRICITY, steps_per_orbit: int = STEPS_PER_ORBIT) -> str:
     """The rows as an aligned text table, with a line saying what was run."""
     steps = rows[0].steps if rows else 0
+    width = max([len("method"), *(len(r.method) for r in rows)])
     lines = [
         f"Kepler orbit, GM = 1, a = 1, e = {e:g}, from pericentre: {steps:,} steps of P/{steps_per_orbit} "
         f"({steps / steps_per_orbit:g} orbits)",
         "",
-        f"{'method':<10} {'steps/s':>12} {'max |dE/E0|':>12} {'max |dh|/|h0|':>14} {'|dr|/a at end':>14}",
+        f"{'method':<{width}} {'steps/s':>10} {'max |dE/E0|':>12} {'max |dh|/|h0|':>14} {'|dr|/a at end':>14}",
     ]
     for r in rows:
         lines.append(
-            f"{r.method:<10} {r.steps_per_second:>12.4g} {r.max_energy_error:>12.3e} "
+            f"{r.method:<{width}} {r.steps_per_second:>10.3e} {r.max_energy_error:>12.3e} "
             f"{r.max_angular_momentum_error:>14.3e} {r.position_error:>14.3e}"
         )
     return "\n".join(lines)

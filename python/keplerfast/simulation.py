@@ -211,6 +211,25 @@ class Trajectory:
     interrupted: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        """A few lines: system, method, shapes, status counts, maximum errors (monitored
+        over every step, else over the saved states of a small in-memory run)."""
+        statuses, counts = np.unique(np.atleast_1d(np.asarray(self.status)), return_counts=True)
+        lines = [
+            f"Trajectory: {self.system!r}, method {self.method!r}, {self.steps:,} steps of dt = {self.dt:g}"
+            + (" (interrupted)" if self.interrupted else ""),
+            f"  t {np.shape(self.t)}, y {np.shape(self.y)}, final {np.shape(self.final)}",
+            "  status: " + ", ".join(f"{n:,} {s}" for s, n in zip(statuses, counts)),
+        ]
+        if self.max_energy_error is not None:
+            lines.append(
+                f"  max over every step: |dE/E0| {np.nanmax(self.max_energy_error):.3g}, "
+                f"|dh|/|h0| {np.nanmax(self.max_angular_momentum_error):.3g}"
+            )
+        elif isinstance(self.y, np.ndarray) and 0 < self.y.size <= 1_000_000:
+            lines.append(f"  max at the saved states: |dE/E0| {np.nanmax(np.abs(self.energy_error()), initial=0.0):.3g}")
+        return "\n".join(lines)
+
     def energy_error(self) -> FloatArray:
         """(E − E0)/|E0| per saved state, signed; E − E0 where E0 = 0."""
         e = self.system.energy(self.y)
