@@ -8,6 +8,8 @@ independent orbits on all cores.
 
 from __future__ import annotations
 
+import os
+
 from importlib.metadata import PackageNotFoundError, version
 
 from . import _core
@@ -26,8 +28,16 @@ except PackageNotFoundError:  # running from a source tree
 
 simd_level = _core.simd_level
 
+
+def open(path: "str | os.PathLike[str]") -> Trajectory:  # noqa: A001 (the public name)
+    """The Trajectory of the Zarr store at `path`, written by `integrate(..., out=path)`
+    (its `y` reads from disk as it is sliced). Needs the `zarr` extra."""
+    from .store import open as open_store
+
+    return open_store(path)
+
 #: Submodules with optional dependencies, imported on first use (`kf.plot.orbit(...)`).
-_LAZY_SUBMODULES = ("cli", "dask", "demo", "plot")
+_LAZY_SUBMODULES = ("cli", "dask", "demo", "plot", "runfile", "store")
 
 
 def __getattr__(name: str) -> object:
@@ -54,6 +64,7 @@ __all__ = [
     "elements",
     "integrate",
     "kepler_period",
+    "open",
     "orbit_radius",
     "pendulum_period",
     "propagate_kepler",

@@ -413,10 +413,15 @@ def resume(path: str | os.PathLike[str], *, progress: bool = False, threads: int
             )
         try:
             plan = RunPlan.from_record(meta["run"], source, threads=threads, progress=progress)
-            saved = arrays.pop("saved")
+            saved = None if "store" in meta else arrays.pop("saved")
         except (KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f"{source}: the checkpoint does not describe a run ({exc})") from None
         setup, states = _setup_of(source, meta, arrays)
+        if "store" in meta:
+            # A run into a Zarr store: the checkpoint holds no states, the store has them.
+            from . import store
+
+            return store.resume(source, meta, arrays, setup, states, plan, lock)
         plan.check_memory(setup, states)
         sim = _rebuild(source, meta, arrays)
         del states, arrays

@@ -384,6 +384,10 @@ def _writable(path: Path, option: str) -> None:
         raise UsageError(f"{option} {path}: is a directory")
 
 
+def _is_store(path: Path) -> bool:
+    return path.suffix == ".zarr"
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     _writable(args.output, "run: -o")
     progress = _want_progress(args.progress)
@@ -399,6 +403,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         try:
             meta, _ = read_file(args.resume)
+            into = meta.get("store", {}).get("path")
+            if into is not None and Path(into).absolute() != args.output.absolute():
+                raise UsageError(f"run: --resume {args.resume} continues the run into its store {into}; give -o {into}")
             traj = kf.resume(args.resume, progress=progress, threads=args.threads)
         except (TypeError, ValueError) as exc:
             raise _reworded(exc, f"run: --resume {args.resume}", {"threads": "--threads"}) from None
@@ -424,6 +431,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 system, y0, args.dt, args.steps, method, args.save_every, progress,
                 monitor=bool(args.monitor), threads=args.threads,
                 checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
+                out=args.output if _is_store(args.output) else None,
             )
         except (TypeError, ValueError) as exc:
             if "max_output_bytes" in str(exc):
@@ -432,7 +440,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         settings = {"requested_steps": args.steps, "save_every": args.save_every, "monitor": bool(args.monitor),
                     "resumed_from": None, "checkpoint": None if args.checkpoint is None else str(args.checkpoint)}
     metadata = runfile.metadata(traj, threads=args.threads, **settings)
-    runfile.write(args.output, traj, metadata)
+    if not _is_store(args.output):
+        runfile.write(args.output, traj, metadata)
     print(_summary(args.output, traj, metadata))
     if traj.interrupted:
         print(f"{PROG}: interrupted at step {traj.steps:,}; {args.output} holds the run so far", file=sys.stderr)

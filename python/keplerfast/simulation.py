@@ -255,6 +255,7 @@ def integrate(
     max_output_bytes: int | None = None,
     checkpoint: str | os.PathLike[str] | None = None,
     checkpoint_every: int | None = None,
+    out: str | os.PathLike[str] | None = None,
 ) -> Trajectory:
     """Integrate `y0` `(dim,)` or `(..., dim)` for `steps` steps of `dt`.
 
@@ -268,6 +269,10 @@ def integrate(
     `checkpoint=path, checkpoint_every=k` writes a checkpoint (see `keplerfast.checkpoint`)
     at the start, every k steps and on Ctrl-C; `kf.resume(path)` finishes the run after a
     crash. Each checkpoint holds the states saved so far.
+
+    `out="run.zarr"` writes the saved states into a Zarr store as the run goes (see
+    `keplerfast.store`): memory holds one window of rows, whatever the output's size,
+    and checkpoints hold the engine state and the rows committed, not the states.
     """
     s = _plan.setup(system, method, dt, compensated, monitor)
     plan = RunPlan.make(
@@ -280,6 +285,10 @@ def integrate(
         checkpoint_every=checkpoint_every,
     )
     raw = check.state_array("y0", y0, s.system.dim)
+    if out is not None:
+        from . import store
+
+        return store.integrate(s, plan, raw, out)
     plan.check_memory(s, raw)
     sim = Simulation.__new__(Simulation)
     sim._start(s, raw)
