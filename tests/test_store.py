@@ -187,3 +187,23 @@ def test_the_cli_writes_a_store_and_plots_it(tmp_path: Path, monkeypatch: pytest
     assert "junk.zarr exists and is not a keplerfast store" in capsys.readouterr().err
     assert cli.main(["plot", "junk.zarr", "-o", "x.png"]) == 2
     assert "not a keplerfast store" in capsys.readouterr().err
+
+
+def test_dask_workers_write_one_store(tmp_path: Path, small_windows: None) -> None:
+    import dask
+    import dask.array as da
+
+    from keplerfast import dask as kfdask
+
+    states = np.concatenate([BATCH] * 5)            # 20 orbits, one stopping in each quarter
+    ref = kf.integrate(kf.Kepler(), states, 0.01, 300, "yoshida4", save_every=3, monitor=True)
+    job = kfdask.integrate(kf.Kepler(), da.from_array(states, chunks=(6, 6)), 0.01, 300, "yoshida4",
+                           save_every=3, monitor=True, out=tmp_path / "many.zarr")
+    # Chunks of 6, 6, 6, 2 orbits: each task writes whole store chunks of its own.
+    with dask.config.set(scheduler="threads", num_workers=4):
+        traj = job.compute()
+    y = zarr.open_group(store=str(tmp_path / "many.zarr"), mode="r")["y"]
+    assert 6 % y.chunks[0] == 0
+    assert_same_run(traj, ref)
+    back = da.from_zarr(str(tmp_path / "many.zarr"), component="y")
+    assert np.array_equal(back.compute(), ref.y, equal_nan=True)

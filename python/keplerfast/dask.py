@@ -104,13 +104,19 @@ def integrate(
     threads: int | None = None,
     compensated: bool = True,
     max_output_bytes: int | None = None,
-) -> DaskTrajectory:
+    out: Any = None,
+) -> "DaskTrajectory | StoreRun":
     """`keplerfast.integrate` over a Dask array `y0` `(n, dim)` chunked along the
     orbits (the state axis is rechunked to one chunk). Nothing runs until the result's
     arrays are computed; `threads` and `max_output_bytes` apply to each chunk. Every
     option, and the memory the largest chunk will hold, is checked here, before the graph
     is built (and again by each chunk's `integrate`, on its worker); states are checked
-    for finiteness by the chunk that holds them, when it runs."""
+    for finiteness by the chunk that holds them, when it runs.
+
+    `out="run.zarr"`: every worker writes its orbits into one Zarr store (regions by
+    orbit, each a whole number of the store's chunks) as its run goes; the result is a
+    `StoreRun` whose `compute()` runs them and returns `kf.open(out)`, and
+    `dask.array.from_zarr(out, component="y")` reads the states back."""
     s = _plan.setup(system, method, dt, compensated, monitor)
     plan = RunPlan.make(steps, save_every, threads=threads, progress=progress, max_output_bytes=max_output_bytes, local=False)
     system, method, dt, dim = s.system, s.method, s.dt, s.system.dim
@@ -144,6 +150,8 @@ def integrate(
         columns["t"] = []
     if monitor:
         columns.update(max_energy_error=[], max_angular_momentum_error=[])
+    if out is not None:
+        return _into_store(s, plan, states, out)
     for block, b in zip(states.to_delayed().ravel(), states.chunks[0]):
         part = dask.delayed(_integrate_chunk, pure=True)(block, system, dt, plan.steps, options)
         columns["y"].append(da.from_delayed(part["y"], shape=(b, rows, dim), dtype=np.float64))
@@ -169,3 +177,33 @@ def integrate(
         max_energy_error=joined.get("max_energy_error"),
         max_angular_momentum_error=joined.get("max_angular_momentum_error"),
     )
+
+
+@dataclass(frozen=True)
+class StoreRun:
+    """A `keplerfast.dask.integrate(..., out=path)` graph: `compute()` runs every chunk
+    (each writing its orbits into the store at `path`) and returns the store's
+    Trajectory; `written` is the Dask delayed object that does so."""
+
+    path: str
+    written: Any
+
+    def compute(self, **compute_kwargs: Any) -> Trajectory:
+        from .store import open as open_store
+
+        dask.compute(self.written, **compute_kwargs)
+        return open_store(self.path)
+
+
+def _into_store(s: "_plan.Setup", plan: RunPlan, states: Any, out: Any) -> StoreRun:
+    from . import store
+
+    chunks = tuple(int(c) for c in states.chunks[0])
+    path = str(store.create_shared(s, plan, chunks, out))
+    starts = np.cumsum((0,) + chunks[:-1])
+    local = RunPlan.make(plan.steps, plan.schedule.every, threads=plan.threads)
+    parts = [
+        dask.delayed(store.write_region, pure=False)(block, s, local, path, int(first))
+        for block, first in zip(states.to_delayed().ravel(), starts)
+    ]
+    return StoreRun(path, dask.delayed(store.complete_shared, pure=False)(path, plan.steps, parts))

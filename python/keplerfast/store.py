@@ -205,10 +205,13 @@ class _Window:
 class Writer:
     """Writes one run's rows into the orbits [first, first + n) of a store."""
 
-    def __init__(self, root: Any, layout: Layout, first: int = 0) -> None:
+    def __init__(self, root: Any, layout: Layout, first: int = 0, whole: bool = True) -> None:
         self.root = root
         self.layout = layout
         self.first = first
+        #: False for one of many workers writing a region: the group's attributes and the
+        #: shared arrays (t, the store's completion) are then the caller's to write.
+        self.whole = whole
 
     def _orbits(self, n: int) -> tuple[slice, ...]:
         return (slice(self.first, self.first + n),) if self.layout.batch else ()
@@ -222,9 +225,9 @@ class Writer:
         if self.layout.time_transformed:
             self.root["t"][where] = block[..., dim] if self.layout.batch else block[0, :, dim]
 
-    def row(self, index: int) -> np.ndarray:
-        """Row `index` as `(n, engine_dim)` (t appended for a time-transformed method)."""
-        n = max(1, int(np.prod(self.layout.batch, dtype=np.int64)))
+    def row(self, index: int, n: int) -> np.ndarray:
+        """Row `index` of this writer's n orbits as `(n, engine_dim)` (t appended for a
+        time-transformed method)."""
         where = self._orbits(n) + (index,)
         y = np.asarray(self.root["y"][where]).reshape(-1, self.layout.dim)
         if not self.layout.time_transformed:
@@ -303,7 +306,8 @@ def run(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, committed:
             if filled >= width:
                 writer.rows(buffer[:, :width], base)
                 base += width
-                writer.root.attrs.update({"rows_committed": base, "steps_done": sim.steps_done})
+                if writer.whole:
+                    writer.root.attrs.update({"rows_committed": base, "steps_done": sim.steps_done})
                 if checkpoint is not None and sim.steps_done >= checkpoint.due:
                     checkpoint.write(sim, base)
     except KeyboardInterrupt:
@@ -320,7 +324,7 @@ def run(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, committed:
     return _finish(sim, plan, path, writer, interrupted)
 
 
-def _finish(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, interrupted: bool) -> "Trajectory":
+def _finish(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, interrupted: bool) -> "Trajectory | None":
     """The last row, the per-orbit results and the times; marks the store complete."""
     schedule, root, layout = plan.schedule, writer.root, writer.layout
     done = sim.steps_done
@@ -328,14 +332,14 @@ def _finish(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, interr
     steps_kept = schedule.step_numbers(done)
     last = len(steps_kept) - 1
     current = sim._engine.states()
-    row = current.copy() if (k is None or done % k) else writer.row(last)
+    row = current.copy() if (k is None or done % k) else writer.row(last, sim.n)
     status_codes, stops = sim._engine.statuses()
     stop_step = stops.astype(np.int64)
     if done > 0:
         # The last row came from the current state; an orbit that stopped has no state then.
         row[stop_step < done] = np.nan
     writer.rows(row[:, None, :], last)
-    if interrupted or len(steps_kept) < layout.rows:
+    if writer.whole and (interrupted or len(steps_kept) < layout.rows):
         for name in ("y", "t"):
             arr = root[name]
             shape = list(arr.shape)
@@ -352,12 +356,61 @@ def _finish(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, interr
     if monitored is not None:
         for name, values in zip(("max_energy_error", "max_angular_momentum_error"), monitored):
             root[name][orbits] = values if layout.batch else values[0]
-    if not layout.time_transformed and writer.first == 0:
+    if not writer.whole:
+        return None
+    if not layout.time_transformed:
         root["t"][:] = np.multiply(steps_kept, sim.dt, dtype=np.float64)
     root.attrs.update({"rows_committed": len(steps_kept), "steps_done": done, "complete": not interrupted,
                        "interrupted": interrupted})
     traj, _ = read(path, allow_interrupted=True)
     return traj
+
+
+# --- many workers, one store ---------------------------------------------------------------
+
+
+def create_shared(s: Setup, plan: RunPlan, chunks: tuple[int, ...], out: Any) -> Path:
+    """A store for `keplerfast.dask.integrate(..., out=path)`: orbits chunked so that each
+    Dask chunk of `chunks` (orbits per block) is a whole number of store chunks, so the
+    workers never write the same chunk."""
+    path = check_target(out)
+    n = sum(chunks)
+    aligned = int(np.gcd.reduce(np.array(chunks[:-1] or chunks, dtype=np.int64)))
+    layout = Layout.of(s, (max(chunks),), plan.schedule.rows)
+    fit = layout.chunk_orbits
+    per_chunk = max(d for d in range(1, min(aligned, fit) + 1) if aligned % d == 0)
+    layout = dataclasses.replace(layout, batch=(n,), chunk_orbits=per_chunk)
+    root, _ = _create(path, s, plan, layout)
+    if not layout.time_transformed:
+        root["t"][:] = np.multiply(plan.schedule.step_numbers(), s.dt, dtype=np.float64)
+    return path
+
+
+def write_region(block: np.ndarray, s: Setup, plan: RunPlan, path: str, first: int) -> int:
+    """Integrates the orbits `block` `(b, dim)` and writes them as the store's orbits
+    [first, first + b); returns b. Run by each Dask task."""
+    from .simulation import Simulation
+
+    root = _zarr().open_group(store=path, mode="r+")
+    layout = dataclasses.replace(Layout.of(s, (len(block),), plan.schedule.rows),
+                                 batch=(root["y"].shape[0],), chunk_rows=int(root.attrs["chunk_rows"]))
+    sim = Simulation.__new__(Simulation)
+    sim._start(s, block)
+    writer = Writer(root, layout, first=first, whole=False)
+    committed = 0
+    if plan.schedule.every is None:
+        writer.rows(sim._engine.states()[:, None, :], 0)
+        committed = 1
+    run(sim, plan, Path(path), writer, committed)
+    return len(block)
+
+
+def complete_shared(path: str, steps: int, written: list[int]) -> str:
+    """Marks a shared store finished once every region is written."""
+    root = _zarr().open_group(store=path, mode="r+")
+    root.attrs.update({"rows_committed": int(root["y"].shape[1]), "steps_done": steps, "complete": True,
+                       "orbits_written": int(sum(written))})
+    return path
 
 
 # --- checkpoints -----------------------------------------------------------------------------
