@@ -19,6 +19,7 @@ nav:
   - Long horizons: long_horizon.md
   - Public interface: api.md
   - Command line: cli.md
+  - Pictures: plots.md
   - Benchmarks: benchmarks.md
   - Reference: reference.md
 

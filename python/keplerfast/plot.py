@@ -266,7 +266,7 @@ def energy_error(trajs: Trajectory | Sequence[Trajectory], ax: "Axes | None" = N
         shown = np.where(worst > 0, worst, floor)
         envelope = np.fmax.accumulate(np.where(np.isfinite(shown), shown, floor))
         name = traj.method + (f", worst of {n:,} orbits" if n > 1 else "")
-        ax.plot(t, shown, "-", lw=0.6, alpha=0.35, color=f"C{i}")
+        ax.plot(t, shown, "-", lw=0.5, alpha=0.25, color=f"C{i}")
         ax.plot(t, envelope, "-", lw=1.8, color=f"C{i}", label=f"{name}: running maximum")
         if traj.max_energy_error is not None:
             peak = float(np.nanmax(traj.max_energy_error))
@@ -396,13 +396,14 @@ def effective_potential(traj: Trajectory, index: int = 0, ax: "Axes | None" = No
         low = max(low, energy - 4.0 * max(abs(energy), 1e-300))
     span = max(energy - low, 1e-12 * max(1.0, abs(energy)))
     ax.set_ylim(low - 0.15 * span, energy + 0.8 * span)
-    if pot.q_scale != 1.0:
-        ax.set_xscale("log")
     lo, hi = float(q[0]), float(q[-1])
-    if len(turning) >= 2 and pot.q_scale == 1.0:
+    if len(turning) >= 2:
         # Fitted to the motion: the allowed region and as much again on either side.
         width = float(turning[-1] - turning[0])
         lo, hi = max(lo, float(turning[0]) - 0.6 * width), min(hi, float(turning[-1]) + 0.6 * width)
+    if lo > 0 and hi / lo > 30:
+        # A radial orbit's grid reaches down towards the centre.
+        ax.set_xscale("log")
     ax.set_xlim(lo, hi)
     ax.set_xlabel(pot.q_name)
     ax.set_ylabel(pot.v_name)

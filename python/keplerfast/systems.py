@@ -67,7 +67,7 @@ class Kepler(System):
     """The relative coordinate of the two-body problem, r = r1 − r2, per unit reduced
     mass: H = ½|v|² − GM/|r|. State `[x, y, z, vx, vy, vz]`; `gm` = G(m1 + m2).
 
-    `c`: the speed of light, for the seed's relativistic correction: the effective
+    `c`: the speed of light, for the leading relativistic correction: the effective
     potential gains −GM h²/(c² r³), h the orbit's angular momentum from its initial
     state, so a = −GM r/r³ (1 + 3h²/(c² r²)). None is Newtonian.
 
