@@ -4,9 +4,10 @@
 //! v1 += −h G m2 r/|r|³ and v2 += h G m1 r/|r|³, equal and opposite impulses, so the
 //! total momentum and angular momentum are conserved by each sub-flow.
 
-use super::kepler::cross;
+use super::kepler::{cross, radial, reversed};
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::registry::{Domain, KickDrift, Param, Registration};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TwoBody {
@@ -35,6 +36,27 @@ fn separation2<const L: usize>(s: &[Lanes<L>; 12], l: usize) -> [f64; 4] {
     let d = [s[0][l] - s[3][l], s[1][l] - s[4][l], s[2][l] - s[5][l]];
     [d[0], d[1], d[2], d[0] * d[0] + d[1] * d[1] + d[2] * d[2]]
 }
+
+pub const REGISTRATION: Registration = Registration {
+    name: "TwoBody",
+    params: &[
+        Param::required("m1", Domain::Positive),
+        Param::required("m2", Domain::Positive),
+        Param::required("G", Domain::Positive),
+        Param::required("collision_radius", Domain::NonNegative),
+    ],
+    dim: <TwoBody as SplitHamiltonian<12>>::PUBLIC_DIM,
+    conserved: &["energy", "momentum", "angular_momentum"],
+    centre: true,
+    configure: |v| {
+        Box::new(KickDrift(TwoBody {
+            m1: v.get(0),
+            m2: v.get(1),
+            g: v.get(2),
+            collision_radius: v.get(3),
+        }))
+    },
+};
 
 impl SplitHamiltonian<12> for TwoBody {
     const PUBLIC_DIM: usize = 12;
@@ -109,12 +131,11 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     fn passed_through_singularity(&self, start: &[f64; 12], end: &[f64; 12]) -> bool {
-        self.on_collision_course(start)
-            && super::kepler::reversed(&relative(start, 0), &relative(end, 0))
+        self.on_collision_course(start) && reversed(&relative(start, 0), &relative(end, 0))
     }
 
     fn on_collision_course(&self, s: &[f64; 12]) -> bool {
-        super::kepler::radial(&relative(s, 0), &relative(s, 6))
+        radial(&relative(s, 0), &relative(s, 6))
     }
 
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {
