@@ -11,6 +11,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from .analytic import elements, state_from_elements
 from .systems import Kepler, System
 
 FloatArray = NDArray[np.float64]
@@ -25,6 +26,39 @@ class View:
     #: For the Kepler family: the equivalent `Kepler` and the relative Cartesian states
     #: `(n, 6)` of states `(n, dim)`; None for systems without a Kepler orbit.
     relative: Callable[[System, FloatArray], tuple[Kepler, FloatArray]] | None = None
+    #: The state of orbital elements (a, e, i, Ω, ω, ν), for systems that take them.
+    from_elements: Callable[[System, FloatArray], FloatArray] | None = None
+
+    def time_unit(self, system: System, y0: FloatArray) -> tuple[float, str]:
+        """The natural time unit of a run from `y0` and its name: the orbit's period P
+        (Kepler family, bound), the small-swing period T₀ = 2π√(l/g) (pendulums, g > 0)."""
+        if self.relative is not None:
+            kepler, rel = self.relative(system, y0[None])
+            scales = kepler_scales(kepler, rel[0])
+            return scales.time, scales.time_name
+        g, length = float(getattr(system, "g", 0.0)), float(getattr(system, "length", 0.0))
+        if g > 0 and length > 0:
+            return float(2 * np.pi * np.sqrt(length / g)), "T₀"
+        return 1.0, "(time unit of the parameters)"
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Units a Kepler orbit is drawn in: a and P when bound, r_p and (r_p³/GM)^½ when not."""
+
+    length: float
+    length_name: str
+    time: float
+    time_name: str
+
+
+def kepler_scales(kepler: Kepler, y0: FloatArray) -> Scales:
+    el = elements(kepler.gm, y0)
+    a = float(el.a)
+    if np.isfinite(a) and a > 0:
+        return Scales(a, "a", float(2 * np.pi * np.sqrt(a**3 / kepler.gm)), "P")
+    r = float(el.r_peri) if float(el.r_peri) > 0 else float(np.linalg.norm(y0[:3]))
+    return Scales(r, "r_p", float(np.sqrt(r**3 / kepler.gm)), "(r_p³/GM)^½")
 
 
 def _kepler(system: System, s: FloatArray) -> tuple[Kepler, FloatArray]:
@@ -45,11 +79,15 @@ def _radial(system: System, s: FloatArray) -> tuple[Kepler, FloatArray]:
     return Kepler(gm=system.gm, c=system.c), cart  # type: ignore[attr-defined]
 
 
+def _kepler_elements(system: System, values: FloatArray) -> FloatArray:
+    return state_from_elements(system.gm, *values)  # type: ignore[attr-defined]
+
+
 VIEWS: dict[str, View] = {
     "SimplePendulum": View("simple pendulum", ("θ", "θ̇")),
     "SphericalPendulum": View("spherical pendulum", ("θ", "φ", "θ̇", "φ̇")),
     "RadialKepler": View("Kepler problem in polar form", ("r", "φ", "ṙ", "φ̇"), _radial),
-    "Kepler": View("Kepler problem", ("x", "y", "z", "vx", "vy", "vz"), _kepler),
+    "Kepler": View("Kepler problem", ("x", "y", "z", "vx", "vy", "vz"), _kepler, _kepler_elements),
     "TwoBody": View("two-body problem", ("x1", "y1", "z1", "x2", "y2", "z2",
                                           "vx1", "vy1", "vz1", "vx2", "vy2", "vz2"), _two_body),
 }

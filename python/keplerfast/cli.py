@@ -255,7 +255,7 @@ def _add_run(sub: Any, run_system: str | None) -> None:
                                     else "the system's state vector (x,y,z,vx,vy,vz for kepler)"))
     initial.add_argument("--state", type=_floats, metavar=_layout(cls) if cls is not None else "V,V,...",
                          help=state_help)
-    if cls is None or cls.__name__ == "Kepler":
+    if cls is None or view(cls).from_elements is not None:
         initial.add_argument("--elements", type=_floats, metavar="A,E,I,RAAN,ARGP,NU",
                              help="kepler only: semi-major axis, eccentricity, angles in radians")
     initial.add_argument("--input", type=Path, metavar="FILE",
@@ -316,20 +316,21 @@ def _initial_states(args: argparse.Namespace, system: System) -> tuple[np.ndarra
             raise UsageError(f"{where}: --state takes {system.dim} comma-separated values ({layout}), "
                              f"got {len(args.state)}")
         return args.state, "--state"
+    from_elements = view(system).from_elements
     if getattr(args, "elements", None) is not None:
-        if not isinstance(system, kf.Kepler):
+        if from_elements is None:
             raise UsageError(f"{where}: --elements is for kepler; give {args.system} a --state or an --input file")
         if len(args.elements) != 6:
             raise UsageError(f"{where}: --elements takes 6 values (a,e,inclination,raan,arg_peri,true_anomaly), "
                              f"got {len(args.elements)}")
         try:
-            return kf.state_from_elements(system.gm, *args.elements), "--elements"
+            return from_elements(system, args.elements), "--elements"
         except (TypeError, ValueError) as exc:
             raise UsageError(f"{where}: --elements: {' '.join(str(exc).split())}") from None
     if args.input is not None:
         return _read_states(args.input, system, where), "--input"
     raise UsageError(f"{where}: give the initial conditions: --state {layout}, "
-                     + ("--elements or --input FILE" if isinstance(system, kf.Kepler) else "or --input FILE"))
+                     + ("--elements or --input FILE" if from_elements is not None else "or --input FILE"))
 
 
 def _read_states(path: Path, system: System, where: str) -> np.ndarray:

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Callable, Sequence
 import numpy as np
 
 from . import _validation as check
-from ._display import view
+from ._display import kepler_scales, view
 from .analytic import elements
 from .simulation import Trajectory
 from .systems import Kepler, RadialKepler, SimplePendulum, SphericalPendulum, System
@@ -108,25 +108,6 @@ def _orbit_times(traj: Trajectory, index: int) -> FloatArray:
 # --- the Kepler family -------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class _Scales:
-    """Units a Kepler orbit is drawn in: a and P when bound, r_p and (r_p³/GM)^½ when not."""
-
-    length: float
-    length_name: str
-    time: float
-    time_name: str
-
-
-def _kepler_scales(kepler: Kepler, y0: FloatArray) -> _Scales:
-    el = elements(kepler.gm, y0)
-    a = float(el.a)
-    if np.isfinite(a) and a > 0:
-        return _Scales(a, "a", float(2 * np.pi * np.sqrt(a**3 / kepler.gm)), "P")
-    r = float(el.r_peri) if float(el.r_peri) > 0 else float(np.linalg.norm(y0[:3]))
-    return _Scales(r, "r_p", float(np.sqrt(r**3 / kepler.gm)), "(r_p³/GM)^½")
-
-
 def _relative(traj: Trajectory, index: int) -> tuple[Kepler, FloatArray]:
     """The equivalent `Kepler` and the relative Cartesian states `(n, 6)` of one orbit of
     a Kepler-family trajectory."""
@@ -175,7 +156,7 @@ def orbit(traj: Trajectory, index: int = 0, ax: "Axes | None" = None) -> "Figure
     saved points. A radial orbit (h = 0) has no plane: its r is drawn against time."""
     kepler, states = _relative(traj, index)
     ax = _axes(ax)
-    scales = _kepler_scales(kepler, states[0])
+    scales = kepler_scales(kepler, states[0])
     title = view(traj.system).title
     if _is_radial(states[0]):
         t = _orbit_times(traj, index)
@@ -226,17 +207,8 @@ def _orbit_states_all(traj: Trajectory, index: int) -> FloatArray:
 
 
 def _time_unit(traj: Trajectory) -> tuple[float, str]:
-    """The time unit of a run's plots: the period of its first orbit where it has one."""
-    system = traj.system
-    y0 = _orbit_states_all(traj, 0)[0]
-    if view(system).relative is not None:
-        kepler, rel = view(system).relative(system, y0[None])  # type: ignore[misc]
-        scales = _kepler_scales(kepler, rel[0])
-        return scales.time, scales.time_name
-    g, length = getattr(system, "g", 0.0), getattr(system, "length", 0.0)
-    if g > 0 and length > 0:
-        return float(2 * np.pi * np.sqrt(length / g)), "T₀"
-    return 1.0, "(time unit of the parameters)"
+    """The time unit of a run's plots: the natural one of its first orbit."""
+    return view(traj.system).time_unit(traj.system, _orbit_states_all(traj, 0)[0])
 
 
 def energy_error(trajs: Trajectory | Sequence[Trajectory], ax: "Axes | None" = None) -> "Figure":
@@ -319,7 +291,7 @@ def _kepler_potential(traj: Trajectory, index: int) -> _Potential:
     h = float(np.linalg.norm(np.cross(y0[:3], y0[3:])))
     radial = RadialKepler(gm=kepler.gm, c=kepler.c)
     el = elements(kepler.gm, y0)
-    scales = _kepler_scales(kepler, y0)
+    scales = kepler_scales(kepler, y0)
     r_max = float(np.max(np.linalg.norm(states[:, :3], axis=-1)))
     bound = np.isfinite(float(el.a)) and float(el.a) > 0
     # A radial bound orbit turns at r = 2a; others reach at least their farthest saved point.
