@@ -1,6 +1,6 @@
 """Batches beyond one machine: `keplerfast.dask.integrate` runs the local `integrate`
 on every chunk of a Dask array of states, on whatever `dask.distributed` client is
-active (or Dask's local scheduler). Optional extra: `pip install keplerfast[dask]`.
+active (or Dask's local scheduler). Optional extra: `pip install "keplerfast[dask]"` (from a source checkout: `pip install ".[dask]"`).
 
 Orbits never interact and each one's trajectory does not depend on the batch it rides
 in, so the result is bit for bit the local `integrate` of the whole array.
@@ -23,7 +23,7 @@ try:
     import dask
     import dask.array as da
 except ImportError:
-    raise ImportError("keplerfast.dask needs Dask: pip install keplerfast[dask]") from None
+    raise ImportError('keplerfast.dask needs Dask: pip install "keplerfast[dask]" (in a source checkout: pip install ".[dask]")') from None
 
 #: The dtype of a local run's status array: str, wide enough for every status name.
 _STATUS_DTYPE = np.array(_core.STATUS_NAMES).dtype

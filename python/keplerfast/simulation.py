@@ -391,7 +391,7 @@ def _progress_bar(total: int, initial: int = 0) -> Callable[[int | None], None]:
     try:
         from tqdm.auto import tqdm
     except ImportError:
-        raise ImportError("progress=True needs tqdm: pip install keplerfast[progress]") from None
+        raise ImportError('progress=True needs tqdm: pip install "keplerfast[progress]" (in a source checkout: pip install ".[progress]")') from None
     bar = tqdm(total=total, initial=initial, unit="step", unit_scale=True, smoothing=0.1)
 
     def update(n: int | None) -> None:
