@@ -207,3 +207,20 @@ def test_dask_workers_write_one_store(tmp_path: Path, small_windows: None) -> No
     assert_same_run(traj, ref)
     back = da.from_zarr(str(tmp_path / "many.zarr"), component="y")
     assert np.array_equal(back.compute(), ref.y, equal_nan=True)
+
+
+def test_open_refuses_what_is_not_a_finished_store(tmp_path: Path) -> None:
+    with pytest.raises(TypeError, match="path:"):
+        kf.open(3)  # type: ignore[arg-type]
+    with pytest.raises(store.StoreError, match="no such store"):
+        kf.open(tmp_path / "missing.zarr")
+    np.savez(tmp_path / "run.npz", y=np.zeros(3))
+    (tmp_path / "empty.zarr").mkdir()
+    for path in (tmp_path / "run.npz", tmp_path / "empty.zarr"):
+        with pytest.raises(store.StoreError, match="not a keplerfast store"):
+            kf.open(path)
+    future = tmp_path / "future.zarr"
+    kf.integrate(kf.Kepler(), Y, 0.01, 10, out=future)
+    zarr.open_group(store=str(future), mode="r+").attrs["format_version"] = 99
+    with pytest.raises(store.StoreError, match="version 99"):
+        kf.open(future)

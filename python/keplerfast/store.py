@@ -67,9 +67,9 @@ def _zarr() -> Any:
     return zarr
 
 
-def _path(value: Any) -> Path:
+def _path(value: Any, name: str = "out") -> Path:
     if not isinstance(value, (str, os.PathLike)):
-        raise TypeError(f"out: expected a path for the Zarr store (str or os.PathLike), got {value!r}")
+        raise TypeError(f"{name}: expected a path for the Zarr store (str or os.PathLike), got {value!r}")
     return Path(value)
 
 
@@ -500,7 +500,7 @@ def read(path: str | os.PathLike[str], *, allow_interrupted: bool = True) -> tup
     the store's arrays, read from disk as they are sliced) and the store's attributes."""
     from .simulation import Trajectory
 
-    source = _path(path)
+    source = _path(path, "path")
     if not source.exists():
         raise StoreError(f"{source}: no such store")
     attrs = _attrs_of(source)
