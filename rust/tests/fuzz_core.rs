@@ -10,6 +10,7 @@ use std::time::Duration;
 use keplerfast::analytic::universal::{lagrange_coefficients, propagate, SolverError};
 use keplerfast::engine::{Advance, Engine};
 use keplerfast::registry::{Registration, SystemSpec, SYSTEMS};
+use nalgebra::Vector3;
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
@@ -422,26 +423,23 @@ proptest! {
         v0 in vec3(-3.0f64..3.0),
         t in -50.0f64..50.0,
     ) {
-        let rn = (r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2]).sqrt();
+        let rn = Vector3::from(r0).norm();
         prop_assume!(rn > 1e-2);
         let what = format!("propagate({gm}, {r0:?}, {v0:?}, {t})");
         let res = within(Duration::from_secs(5), what.clone(), move || propagate(gm, r0, v0, t));
         let (r, v) = match res {
-            Ok(x) => x,
+            Ok((r, v)) => (Vector3::from(r), Vector3::from(v)),
             // Only a genuine radial collision within t may fail.
             Err(SolverError::Singular) => return Ok(()),
             Err(e) => return Err(TestCaseError::fail(format!("{what}: {e}"))),
         };
-        let energy = |r: [f64; 3], v: [f64; 3]| {
-            0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) - gm / (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()
-        };
-        let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-        let (e0, e1) = (energy(r0, v0), energy(r, v));
-        let scale = 0.5 * (v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]) + gm / rn;
+        let (r0, v0) = (Vector3::from(r0), Vector3::from(v0));
+        let energy = |r: &Vector3<f64>, v: &Vector3<f64>| 0.5 * v.norm_squared() - gm / r.norm();
+        let (e0, e1) = (energy(&r0, &v0), energy(&r, &v));
+        let scale = 0.5 * v0.norm_squared() + gm / rn;
         prop_assert!((e1 - e0).abs() <= 1e-6 * scale, "{}: energy {} -> {}", what, e0, e1);
-        let (h0, h1) = (cross(r0, v0), cross(r, v));
-        let hn = (h0[0] * h0[0] + h0[1] * h0[1] + h0[2] * h0[2]).sqrt();
-        let dh = ((h1[0] - h0[0]).powi(2) + (h1[1] - h0[1]).powi(2) + (h1[2] - h0[2]).powi(2)).sqrt();
+        let (h0, h1) = (r0.cross(&v0), r.cross(&v));
+        let (hn, dh) = (h0.norm(), (h1 - h0).norm());
         prop_assert!(dh <= 1e-6 * (hn + rn * scale.sqrt()), "{}: h {:?} -> {:?}", what, h0, h1);
     }
 }

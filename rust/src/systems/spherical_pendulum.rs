@@ -15,6 +15,8 @@
 
 use std::f64::consts::{PI, TAU};
 
+use nalgebra::Vector2;
+
 use super::{non_finite, Fault, SplitHamiltonian};
 use crate::lanes::{Block, Lanes, Update};
 use crate::registry::{Domain, KickDrift, Param, Registration};
@@ -95,27 +97,35 @@ impl SplitHamiltonian<7> for SphericalPendulum {
     }
 
     fn to_public(&self, s: &[f64; 7], y: &mut [f64]) {
-        let (x, yy, z, vx, vy, vz, phi_acc) = (s[0], s[1], s[2], s[3], s[4], s[5], s[6]);
+        let (x, yy, z, vz, phi_acc) = (s[0], s[1], s[2], s[5], s[6]);
+        let (horizontal, horizontal_v) = (Vector2::new(x, yy), Vector2::new(s[3], s[4]));
+        // hypot, not the norm: no overflow or underflow in the squares.
         let rho = x.hypot(yy);
-        // atan2(ρ, −z) = acos(−z/l) on the sphere, but stays accurate near the poles,
-        // where acos loses half the digits.
+        // The position in its meridian plane, (ρ, z); atan2(ρ, −z) = acos(−z/l) on the
+        // sphere, but stays accurate near the poles, where acos loses half the digits.
+        let meridian = Vector2::new(rho, z);
         let theta = rho.atan2(-z);
-        let r2 = rho * rho + z * z;
+        let r2 = meridian.norm_squared();
         let (phi, rho_dot, phi_dot) = if rho > 0.0 {
-            let (cx, cy) = (x / rho, yy / rho);
+            let outward = horizontal / rho;
             // The azimuth of the position, on the branch the accumulated slot tracks
             // (they agree to round-off under the splittings; rk4 integrates the slot
             // through the singular φ̇ = p_φ/(m ρ²), so the position has the last word).
             let phi = phi_acc + wrap((yy.atan2(x) - phi_acc).rem_euclid(TAU));
-            (phi, cx * vx + cy * vy, (cx * vy - cy * vx) / rho)
+            (
+                phi,
+                outward.dot(&horizontal_v),
+                outward.perp(&horizontal_v) / rho,
+            )
         } else {
             // At the pole the azimuth is the accumulated one; p_φ = 0 there, so φ̇ = 0,
             // and θ̇ is the horizontal velocity along that azimuth.
             let (sp, cp) = phi_acc.sin_cos();
-            (phi_acc, cp * vx + sp * vy, 0.0)
+            (phi_acc, Vector2::new(cp, sp).dot(&horizontal_v), 0.0)
         };
+        // θ̇ = (q × q̇)/|q|² of the meridian position q = (ρ, z).
         let theta_dot = if r2 > 0.0 {
-            (rho * vz - z * rho_dot) / r2
+            meridian.perp(&Vector2::new(rho_dot, vz)) / r2
         } else {
             0.0
         };

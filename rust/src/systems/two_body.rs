@@ -4,7 +4,9 @@
 //! v1 += −h G m2 r/|r|³ and v2 += h G m1 r/|r|³, equal and opposite impulses, so the
 //! total momentum and angular momentum are conserved by each sub-flow.
 
-use super::kepler::{cross, radial, reversed};
+use nalgebra::Vector3;
+
+use super::kepler::{cross, radial, reversed, vec3};
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 use crate::registry::{Domain, KickDrift, Param, Registration};
@@ -139,23 +141,15 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {
-        let d = relative(s, 0);
-        separation_fault(
-            s,
-            d[0] * d[0] + d[1] * d[1] + d[2] * d[2],
-            closest,
-            self.collision_radius,
-        )
+        let r2 = relative(s, 0).norm_squared();
+        separation_fault(s, r2, closest, self.collision_radius)
     }
 }
 
-/// r1 − r2 (at = 0) or v1 − v2 (at = 6) of a two-body state.
-fn relative(s: &[f64; 12], at: usize) -> [f64; 3] {
-    [
-        s[at] - s[at + 3],
-        s[at + 1] - s[at + 4],
-        s[at + 2] - s[at + 5],
-    ]
+/// r1 − r2 (at = 0) or v1 − v2 (at = 6) of a two-body state: its reduction to the
+/// relative coordinate.
+fn relative(s: &[f64; 12], at: usize) -> Vector3<f64> {
+    vec3(&s[at..]) - vec3(&s[at + 3..])
 }
 
 #[cfg(test)]

@@ -36,7 +36,7 @@
 //! The energy monitored is the physical one, ½|v|² − U (formula for formula that of
 //! `Kepler`, or of `KeplerRelativistic` with c).
 
-use super::{cross, dot, lane_r2, lane_v2, relativistic_energy, KeplerLogH};
+use super::{cross, lane_r2, lane_v2, relativistic_energy, vec3, KeplerLogH};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 use crate::systems::{separation_fault, Fault, SplitHamiltonian};
 
@@ -70,8 +70,8 @@ impl SplitHamiltonian<9> for KeplerLogH {
 
     fn from_public(&self, y: &[f64]) -> [f64; 9] {
         let h2 = self.orbit_h2(y);
-        let (r, v) = (&y[..3], &y[3..6]);
-        let p_t = -self.physical_energy(dot(r, r), dot(v, v), h2);
+        let (r, v) = (vec3(&y[..3]), vec3(&y[3..6]));
+        let p_t = -self.physical_energy(r.norm_squared(), v.norm_squared(), h2);
         [y[0], y[1], y[2], y[3], y[4], y[5], y[6], p_t, h2]
     }
 

@@ -19,6 +19,8 @@ pub mod wisdom_holman;
 
 use std::ops::Deref;
 
+use nalgebra::Vector3;
+
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::engine::{build, Engine, Settings};
 use crate::error::Error;
@@ -105,16 +107,17 @@ impl KeplerParams {
         if self.c.is_none() {
             return 0.0;
         }
-        let hx = y[1] * y[5] - y[2] * y[4];
-        let hy = y[2] * y[3] - y[0] * y[5];
-        let hz = y[0] * y[4] - y[1] * y[3];
-        hx * hx + hy * hy + hz * hz
+        vec3(&y[..3]).cross(&vec3(&y[3..6])).norm_squared()
     }
 
     /// The fault of a state whose position is in slots 0..3.
     pub fn fault<const N: usize>(&self, s: &[f64; N], closest: f64) -> Option<Fault> {
-        let r2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2];
-        separation_fault(s, r2, closest, self.collision_radius)
+        separation_fault(
+            s,
+            vec3(&s[..3]).norm_squared(),
+            closest,
+            self.collision_radius,
+        )
     }
 }
 
@@ -178,30 +181,32 @@ pub(crate) fn relativistic_energy(gm: f64, inv_c2: f64, r2: f64, v2: f64, h2: f6
     0.5 * v2 - gm / r2.sqrt() * (1.0 + h2 * inv_c2 / r2)
 }
 
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+/// The 3-vector in `s[..3]`.
+#[inline]
+pub(crate) fn vec3(s: &[f64]) -> Vector3<f64> {
+    Vector3::new(s[0], s[1], s[2])
 }
 
 /// Radial to round-off, |r × v| ≤ 64 ε |r| |v|: an orbit that falls straight in.
-pub(crate) fn radial(r: &[f64], v: &[f64]) -> bool {
-    let h = [
-        r[1] * v[2] - r[2] * v[1],
-        r[2] * v[0] - r[0] * v[2],
-        r[0] * v[1] - r[1] * v[0],
-    ];
+pub(crate) fn radial(r: &Vector3<f64>, v: &Vector3<f64>) -> bool {
     let tolerance = 64.0 * f64::EPSILON;
-    dot(&h, &h) <= tolerance * tolerance * dot(r, r) * dot(v, v)
+    r.cross(v).norm_squared() <= tolerance * tolerance * r.norm_squared() * v.norm_squared()
 }
 
 /// A radial orbit whose position reversed its direction went through the centre.
-pub(crate) fn reversed(r0: &[f64], r1: &[f64]) -> bool {
-    dot(r0, r1) < 0.0
+pub(crate) fn reversed(r0: &Vector3<f64>, r1: &Vector3<f64>) -> bool {
+    r0.dot(r1) < 0.0
+}
+
+/// Whether the state (position in slots 0..3, velocity in 3..6) falls straight in.
+pub(crate) fn on_radial_orbit<const N: usize>(s: &[f64; N]) -> bool {
+    radial(&vec3(&s[..3]), &vec3(&s[3..6]))
 }
 
 /// Whether a kick/drift step from `start` to `end` (position in slots 0..3, velocity in
 /// 3..6) carried a radial plunge through r = 0 without a force evaluation seeing it.
 pub(crate) fn plunged_through_centre<const N: usize>(start: &[f64; N], end: &[f64; N]) -> bool {
-    radial(&start[..3], &start[3..6]) && reversed(&start[..3], &end[..3])
+    on_radial_orbit(start) && reversed(&vec3(&start[..3]), &vec3(&end[..3]))
 }
 
 /// (s[q..q+3] × s[p..p+3]) per lane.

@@ -1,7 +1,7 @@
 //! The Kepler problem of the relative coordinate, H = ½|v|² − GM/|r| per unit reduced
 //! mass. Drift: r += h v. Kick: v += h a(r), with a = −GM r/|r|³.
 
-use super::{cross, lane_r2, lane_v2, plunged_through_centre, radial, Kepler};
+use super::{cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, Kepler};
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
 
@@ -117,7 +117,7 @@ impl SplitHamiltonian<6> for Kepler {
     }
 
     fn on_collision_course(&self, s: &[f64; 6]) -> bool {
-        radial(&s[..3], &s[3..6])
+        on_radial_orbit(s)
     }
 
     fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {

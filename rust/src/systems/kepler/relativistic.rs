@@ -8,7 +8,7 @@
 //! stays separate, free of the extra multiply on its hot path.
 
 use super::{
-    cross, lane_r2, lane_v2, plunged_through_centre, radial, relativistic_energy,
+    cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, relativistic_energy,
     relativistic_radial_factor, KeplerRelativistic,
 };
 use crate::lanes::{add_scaled, Block, Lanes, Update};
@@ -90,7 +90,7 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
     }
 
     fn on_collision_course(&self, s: &[f64; 7]) -> bool {
-        radial(&s[..3], &s[3..6])
+        on_radial_orbit(s)
     }
 
     fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {

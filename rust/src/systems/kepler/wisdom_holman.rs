@@ -27,6 +27,8 @@
 
 use std::f64::consts::TAU;
 
+use nalgebra::Vector3;
+
 use super::{
     cross, lane_r2, lane_v2, relativistic_energy, relativistic_radial_factor, KeplerWisdomHolman,
 };
@@ -47,16 +49,16 @@ fn pericentre_r2_passed(
     v1: [f64; 3],
     h: f64,
 ) -> f64 {
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let r = dot(r0, r0).sqrt();
-    let (sigma0, sigma1) = (dot(r0, v0), dot(r1, v1));
-    let hv = [
-        r0[1] * v0[2] - r0[2] * v0[1],
-        r0[2] * v0[0] - r0[0] * v0[2],
-        r0[0] * v0[1] - r0[1] * v0[0],
-    ];
-    let h2 = dot(hv, hv);
-    let inv_a = 2.0 / r - dot(v0, v0) / gm;
+    let (r0, v0, r1, v1) = (
+        Vector3::from(r0),
+        Vector3::from(v0),
+        Vector3::from(r1),
+        Vector3::from(v1),
+    );
+    let r = r0.norm();
+    let (sigma0, sigma1) = (r0.dot(&v0), r1.dot(&v1));
+    let h2 = r0.cross(&v0).norm_squared();
+    let inv_a = 2.0 / r - v0.norm_squared() / gm;
     let passed = if inv_a > 0.0 {
         // Bound: the drift passes a pericentre when its span of mean anomaly holds a
         // multiple of 2π. e cos E = 1 − r/a, e sin E = r·v/√(GM a), M = E − e sin E.
