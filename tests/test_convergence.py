@@ -11,19 +11,22 @@ from hypothesis import strategies as st
 import keplerfast as kf
 from conftest import kepler_state, period
 
-# (method, expected order, steps per period at e = 0 for the coarser of two runs)
-ORDERS = [
-    ("leapfrog", 2, 1000),
-    ("yoshida4", 4, 200),
-    ("yoshida6", 6, 100),
-    ("yoshida8", 8, 100),
-    ("blanesmoan4", 4, 400),
-    ("blanesmoan6", 6, 50),
-    ("kahanli6", 6, 100),
-    ("kahanli8", 8, 50),
-    ("mclachlan8", 8, 50),
-    ("rk4", 4, 200),
+#: (method, steps per period at e = 0 for the coarser of two runs): where each method's
+#: error is in its asymptotic regime, well above round-off. The expected order is the
+#: core's, from `method_orders`.
+STEPS = [
+    ("leapfrog", 1000),
+    ("yoshida4", 200),
+    ("yoshida6", 100),
+    ("yoshida8", 100),
+    ("blanesmoan4", 400),
+    ("blanesmoan6", 50),
+    ("kahanli6", 100),
+    ("kahanli8", 50),
+    ("mclachlan8", 50),
+    ("rk4", 800),  # its fifth-order term fades slowly on eccentric orbits
 ]
+ORDERS = kf.Kepler().method_orders
 
 # Methods whose order is measured in their own test module (name: module).
 ORDER_TESTED_ELSEWHERE: set[str] = {
@@ -58,15 +61,15 @@ def measured_order(method: str, steps: int, orbit: dict[str, float]) -> float:
     return float(np.log2(errors[0] / errors[1]))
 
 
-@pytest.mark.parametrize("method,order,steps", ORDERS)
+@pytest.mark.parametrize("method,steps", STEPS)
 @given(orbit=orbits)
-def test_order_of_convergence(method: str, order: int, steps: int, orbit: dict[str, float]) -> None:
+def test_order_of_convergence(method: str, steps: int, orbit: dict[str, float]) -> None:
     # Pericentre passages need finer steps as e grows; scale like the pericentre time.
     n = int(steps * (1.0 - orbit["e"]) ** -1.5)
-    assert measured_order(method, n, orbit) == pytest.approx(order, abs=0.35)
+    assert measured_order(method, n, orbit) == pytest.approx(ORDERS[method], abs=0.35)
 
 
 def test_every_method_of_kepler_has_its_order_checked() -> None:
-    # A method joins the list only with a row in ORDERS (or its own order test).
-    unchecked = set(kf.Kepler().methods) - {m for m, _, _ in ORDERS} - ORDER_TESTED_ELSEWHERE
+    # A method joins the list only with a row in STEPS (or its own order test).
+    unchecked = set(kf.Kepler().methods) - {m for m, _ in STEPS} - ORDER_TESTED_ELSEWHERE
     assert not unchecked, f"methods without an order-of-convergence test: {sorted(unchecked)}"

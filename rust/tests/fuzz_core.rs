@@ -8,8 +8,9 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use keplerfast::analytic::universal::{lagrange_coefficients, propagate, SolverError};
-use keplerfast::engine::Engine;
+use keplerfast::engine::{Advance, Engine};
 use keplerfast::registry::{Registration, SystemSpec, SYSTEMS};
+use nalgebra::Vector3;
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
@@ -214,17 +215,21 @@ fn exercise(run: Run) -> Result<(), String> {
     BUILT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     // A buffer of the wrong size is refused, not written out of bounds.
     let mut wrong = vec![0.0; n * dim + 1];
-    if engine.advance(3, 1, &mut wrong, 3, 0, run.threads).is_ok() {
+    if engine
+        .advance(
+            Advance::steps(3)
+                .saving(1, &mut wrong, 3, 0)
+                .threads(run.threads),
+        )
+        .is_ok()
+    {
         return Err("advance accepted a wrong-sized output buffer".into());
     }
     if engine
         .advance(
-            3,
-            1,
-            &mut vec![0.0; n * 3 * dim],
-            3,
-            usize::MAX,
-            run.threads,
+            Advance::steps(3)
+                .saving(1, &mut vec![0.0; n * 3 * dim], 3, usize::MAX)
+                .threads(run.threads),
         )
         .is_ok()
     {
@@ -237,7 +242,11 @@ fn exercise(run: Run) -> Result<(), String> {
         (run.steps / run.save_every) as usize
     };
     let mut out = vec![f64::NAN; n * rows * dim];
-    match engine.advance(run.steps, run.save_every, &mut out, rows, 0, run.threads) {
+    match engine.advance(
+        Advance::steps(run.steps)
+            .saving(run.save_every, &mut out, rows, 0)
+            .threads(run.threads),
+    ) {
         Ok(()) => {}
         // No thread pool of zero threads (a batch of one block needs none).
         Err(_) if run.threads == Some(0) => return Ok(()),
@@ -299,7 +308,11 @@ fn exercise(run: Run) -> Result<(), String> {
     }
     if again.restore(&garbage).is_ok() {
         let mut scratch = vec![0.0; 0];
-        let _ = again.advance(5, 0, &mut scratch, 0, 0, Some(1));
+        let _ = again.advance(
+            Advance::steps(5)
+                .saving(0, &mut scratch, 0, 0)
+                .threads(Some(1)),
+        );
         let mut s = vec![0.0; n * dim];
         again.states(&mut s);
         let _ = again.statuses();
@@ -410,26 +423,23 @@ proptest! {
         v0 in vec3(-3.0f64..3.0),
         t in -50.0f64..50.0,
     ) {
-        let rn = (r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2]).sqrt();
+        let rn = Vector3::from(r0).norm();
         prop_assume!(rn > 1e-2);
         let what = format!("propagate({gm}, {r0:?}, {v0:?}, {t})");
         let res = within(Duration::from_secs(5), what.clone(), move || propagate(gm, r0, v0, t));
         let (r, v) = match res {
-            Ok(x) => x,
+            Ok((r, v)) => (Vector3::from(r), Vector3::from(v)),
             // Only a genuine radial collision within t may fail.
             Err(SolverError::Singular) => return Ok(()),
             Err(e) => return Err(TestCaseError::fail(format!("{what}: {e}"))),
         };
-        let energy = |r: [f64; 3], v: [f64; 3]| {
-            0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) - gm / (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()
-        };
-        let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-        let (e0, e1) = (energy(r0, v0), energy(r, v));
-        let scale = 0.5 * (v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]) + gm / rn;
+        let (r0, v0) = (Vector3::from(r0), Vector3::from(v0));
+        let energy = |r: &Vector3<f64>, v: &Vector3<f64>| 0.5 * v.norm_squared() - gm / r.norm();
+        let (e0, e1) = (energy(&r0, &v0), energy(&r, &v));
+        let scale = 0.5 * v0.norm_squared() + gm / rn;
         prop_assert!((e1 - e0).abs() <= 1e-6 * scale, "{}: energy {} -> {}", what, e0, e1);
-        let (h0, h1) = (cross(r0, v0), cross(r, v));
-        let hn = (h0[0] * h0[0] + h0[1] * h0[1] + h0[2] * h0[2]).sqrt();
-        let dh = ((h1[0] - h0[0]).powi(2) + (h1[1] - h0[1]).powi(2) + (h1[2] - h0[2]).powi(2)).sqrt();
+        let (h0, h1) = (r0.cross(&v0), r.cross(&v));
+        let (hn, dh) = (h0.norm(), (h1 - h0).norm());
         prop_assert!(dh <= 1e-6 * (hn + rn * scale.sqrt()), "{}: h {:?} -> {:?}", what, h0, h1);
     }
 }
