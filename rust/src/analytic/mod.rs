@@ -1,5 +1,6 @@
 //! Exact solutions the integrators are checked against and build on.
 
+pub mod lanes;
 pub mod universal;
 
 use rayon::prelude::*;

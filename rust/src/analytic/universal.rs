@@ -190,8 +190,8 @@ fn norm3_scaled(a: [f64; 3]) -> f64 {
 /// `c2(z) = (1 - cos sqrt z) / z` and `c3(z) = (sqrt z - sin sqrt z) / z^(3/2)`
 /// by their Taylor series (Estrin's scheme, 12 terms); accurate to an ulp or
 /// two for `|z| <= 2.5`.
-#[inline]
-fn stumpff_c2_c3_series(z: f64) -> (f64, f64) {
+#[inline(always)]
+pub(crate) fn stumpff_c2_c3_series(z: f64) -> (f64, f64) {
     // 1/(2k+2)! and 1/(2k+3)!, k = 0..11
     const C2: [f64; 12] = [
         1.0 / 2.0,
@@ -265,8 +265,8 @@ fn g_functions(beta: f64, sb: f64, ib: f64, s: f64) -> [f64; 4] {
 /// (`G_k' = G_{k-1}`, `G_0' = -beta G_1`); remainder `O(d^5)`.  Written with
 /// `q = beta d^2` so that no power of `d` beyond the natural size of `G_k`
 /// is formed.
-#[inline]
-fn g_shift(g: [f64; 4], beta: f64, d: f64) -> [f64; 4] {
+#[inline(always)]
+pub(crate) fn g_shift(g: [f64; 4], beta: f64, d: f64) -> [f64; 4] {
     let q = beta * d * d;
     let q6 = 1.0 - q * (1.0 / 6.0);
     let q12 = 1.0 - q * (1.0 / 12.0);
@@ -462,6 +462,23 @@ fn starter(o: &Orbit, mt: f64, tau: f64) -> f64 {
         let h = (2.0 * m.abs() / e + 1.8).ln().copysign(m);
         (h - h0) / sb
     }
+}
+
+/// `starter` for an orbit given in the solver's units (`tau > 0`), for the lane solver's
+/// cold lanes.
+pub(crate) fn cold_starter(eta: f64, zeta: f64, beta: f64, tau: f64) -> f64 {
+    let sb = beta.abs().sqrt();
+    let ib = if beta != 0.0 { 1.0 / beta.abs() } else { 0.0 };
+    let orbit = Orbit {
+        eta,
+        zeta,
+        beta,
+        sb,
+        ib,
+        hyp_a: 0.0,
+        hyp_b: 0.0,
+    };
+    starter(&orbit, beta.abs() * sb * tau, tau)
 }
 
 /// Upper bound on the root for `beta <= 0`: there `d2r/ds2 = 1 - beta r >= 1`,

@@ -25,12 +25,10 @@
 //! Bit-identity: each lane is solved by the same scalar code whatever its block, so a
 //! state's trajectory does not depend on its batch.
 
-use std::f64::consts::TAU;
-
 use super::kepler::cross;
 use super::kepler_relativistic::{relativistic_energy, relativistic_radial_factor};
 use super::{separation_fault, Fault, SplitHamiltonian};
-use crate::analytic::universal::{lagrange_coefficients, SolverError};
+use crate::analytic::lanes::kepler_flow;
 use crate::lanes::{Block, Lanes, Update};
 
 /// Slot of the orbit's h² (zero when Newtonian: no kick reads it).
@@ -59,48 +57,6 @@ impl KeplerWisdomHolman {
     #[inline(always)]
     fn inv_c2(&self) -> f64 {
         self.c.map_or(0.0, |c| 1.0 / (c * c))
-    }
-}
-
-/// The squared pericentre distance of the Kepler orbit through (r0, v0) if the drift over
-/// a time `h` (either sign) to (r1, v1) passes its pericentre, else infinity.
-fn pericentre_r2_passed(
-    gm: f64,
-    r0: [f64; 3],
-    v0: [f64; 3],
-    r1: [f64; 3],
-    v1: [f64; 3],
-    h: f64,
-) -> f64 {
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let r = dot(r0, r0).sqrt();
-    let (sigma0, sigma1) = (dot(r0, v0), dot(r1, v1));
-    let hv = [
-        r0[1] * v0[2] - r0[2] * v0[1],
-        r0[2] * v0[0] - r0[0] * v0[2],
-        r0[0] * v0[1] - r0[1] * v0[0],
-    ];
-    let h2 = dot(hv, hv);
-    let inv_a = 2.0 / r - dot(v0, v0) / gm;
-    let passed = if inv_a > 0.0 {
-        // Bound: the drift passes a pericentre when its span of mean anomaly holds a
-        // multiple of 2π. e cos E = 1 − r/a, e sin E = r·v/√(GM a), M = E − e sin E.
-        let e_sin = sigma0 * (inv_a / gm).sqrt();
-        let m0 = e_sin.atan2(1.0 - r * inv_a) - e_sin;
-        let m1 = m0 + (gm * inv_a).sqrt() * inv_a * h;
-        let (lo, hi) = if h > 0.0 { (m0, m1) } else { (m1, m0) };
-        (lo / TAU).ceil() <= (hi / TAU).floor()
-    } else {
-        // Unbound: r·v changes sign once, at the pericentre.
-        (sigma0 < 0.0) != (sigma1 < 0.0)
-    };
-    if passed {
-        // q = ℓ/(1 + e), with e² = 1 − h²/(GM a).
-        let e = (1.0 - h2 * inv_a / gm).max(0.0).sqrt();
-        let q = h2 / (gm * (1.0 + e));
-        q * q
-    } else {
-        f64::INFINITY
     }
 }
 
@@ -141,38 +97,19 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
 
     #[inline(always)]
     fn drift<U: Update, const L: usize>(&self, b: &mut Block<7, L>, h: f64) {
+        let r0 = [b.s[0], b.s[1], b.s[2]];
+        let v0 = [b.s[3], b.s[4], b.s[5]];
+        let flow = kepler_flow(self.gm, h, &r0, &v0);
         for l in 0..L {
-            let r0 = [b.s[0][l], b.s[1][l], b.s[2][l]];
-            let v0 = [b.s[3][l], b.s[4][l], b.s[5][l]];
-            match lagrange_coefficients(self.gm, r0, v0, h) {
-                Ok(c) => {
-                    for i in 0..3 {
-                        let dr = c.f_minus_1 * r0[i] + c.g * v0[i];
-                        let dv = c.fdot * r0[i] + c.gdot_minus_1 * v0[i];
-                        U::add(&mut b.s[i][l], &mut b.comp[i][l], dr);
-                        U::add(&mut b.s[3 + i][l], &mut b.comp[3 + i][l], dv);
-                    }
-                    // A radial orbit's pericentre is r = 0, which the universal-variable
-                    // flow passes through as a bounce: a collision whatever the radius.
-                    let radial = r0[1] * v0[2] == r0[2] * v0[1]
-                        && r0[2] * v0[0] == r0[0] * v0[2]
-                        && r0[0] * v0[1] == r0[1] * v0[0];
-                    if self.collision_radius > 0.0 || radial {
-                        let r1 = [b.s[0][l], b.s[1][l], b.s[2][l]];
-                        let v1 = [b.s[3][l], b.s[4][l], b.s[5][l]];
-                        let q2 = pericentre_r2_passed(self.gm, r0, v0, r1, v1, h);
-                        b.closest[l] = b.closest[l].min(q2);
-                    }
-                }
-                Err(e) => {
-                    if e == SolverError::Singular {
-                        b.closest[l] = 0.0;
-                    }
-                    for k in 0..6 {
-                        b.s[k][l] = f64::NAN;
-                    }
-                }
+            for i in 0..3 {
+                let dr = flow.f_minus_1[l] * r0[i][l] + flow.g[l] * v0[i][l];
+                let dv = flow.fdot[l] * r0[i][l] + flow.gdot_minus_1[l] * v0[i][l];
+                U::add(&mut b.s[i][l], &mut b.comp[i][l], dr);
+                U::add(&mut b.s[3 + i][l], &mut b.comp[3 + i][l], dv);
             }
+            // A radial orbit's pericentre is r = 0 (q = 0), which the universal-variable
+            // flow passes through as a bounce: a collision whatever the radius.
+            b.closest[l] = b.closest[l].min(flow.pericentre_r2[l]);
         }
     }
 
@@ -215,6 +152,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
 mod tests {
     use super::*;
     use crate::analytic::universal::propagate;
+    use std::f64::consts::TAU;
     use crate::lanes::{Compensated, Plain};
     use crate::systems::{non_finite, Kepler, KeplerRelativistic};
 

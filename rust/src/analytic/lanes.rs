@@ -1,0 +1,711 @@
+//! Kepler's equation for `L` orbits at once: the lane-parallel form of the universal-variable
+//! solver of [`super::universal`], for the exact Kepler drift of the integrators and for
+//! `propagate_kepler`.
+//!
+//! All lanes of a block iterate together. Every statement is a loop over the lanes of
+//! correctly rounded IEEE operations (`+ - * /`, `sqrt`, selects; Rust never contracts
+//! into FMA), so the compiler vectorises it and a lane's bits do not depend on the SIMD
+//! level, its block, or its neighbours: a lane that has converged is frozen by its mask
+//! while the others go on, and the block stops iterating once every lane is done.
+//!
+//! The formulation is `universal`'s (Stiefel–Scheifele G-functions, Wisdom & Hernandez
+//! 2015), written in the physical units of the state, with `beta = 2 gm/r0 - v0²`,
+//! `eta = r0·v0`, `zeta = gm - beta r0`:
+//!
+//! ```text
+//!   F(s)  = r0 s + eta G2 + zeta G3 - h          F' = r = r0 + eta G1 + zeta G2
+//!   f - 1 = -gm G2 / r0     g = r0 G1 + eta G2     fdot = -gm G1 / (r0 r)     gdot - 1 = -gm G2 / r
+//! ```
+//!
+//! * G-functions without a branch: the Stumpff series (12 terms, Estrin) at `z/4^k`,
+//!   `k = 1, 2` chosen per lane so the series argument stays within `|z| <= 2.5`, then
+//!   `k` duplications `G1(2u) = 2 G0 G1`, `G2(2u) = 2 G1²`, `G3(2u) = 2 (G3 + G1 G2)`,
+//!   each a product or a sum of like-signed terms, so nothing cancels; no libm call.
+//!   This covers `|beta| s² <= 40`: every bound drift of at most half a period
+//!   (`|E - E0| <= pi + 2e`) and hyperbolic arcs up to `|H - H0| ~ 6.3`.
+//! * Guess: the 5th-order series reversion of Kepler's equation on a short arc, else
+//!   `universal`'s regime starters (Danby's in the eccentric or hyperbolic anomaly, the
+//!   parabolic cubic). A warm start from the lane's previous solution was measured and
+//!   dropped: the anomaly a drift spans changes at first order along an eccentric orbit,
+//!   so the last solution is a worse guess than the starters, which use the whole state
+//!   (mean Laguerre–Conway corrections at e in [0, 0.7], warm vs starters: 2.23 vs 2.08
+//!   at dt = P/10, 4.50 vs 3.79 at P/2; 1 either way at P/137.3).
+//! * Correction: Laguerre–Conway (n = 5) inside a bracket that every evaluation shrinks
+//!   (bisection when a step leaves it), stopped when the error the last step leaves,
+//!   `K ds³`, is below round-off; the G-functions are then evaluated at the root.
+//! * `r` at the end is formed as `r0 + eta G1 + zeta G2` only when that sum does not
+//!   cancel; towards a pericentre (`r` well below `r0`) it is the norm of the new position
+//!   formed from the exact increments, which keeps its own rounding floor (see
+//!   `accurate_radius`).
+//! * A lane outside the range this form covers (a bound drift longer than half a period,
+//!   a far hyperbolic arc, a scale that would under- or overflow, a radial plunge to
+//!   `r = 0`), or one not converged within `MAX_ITER`, is handed to the scalar
+//!   `universal` solver alone, which reduces the time modulo the period, has a
+//!   far-hyperbolic form and bisection, and reports the lane's own error.
+
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use std::f64::consts::{PI, TAU};
+
+use super::universal::{self, LagrangeCoefficients, SolverError};
+use crate::lanes::Lanes;
+
+/// Laguerre–Conway corrections a lane may take before it is handed to the scalar solver.
+pub const MAX_ITER: u32 = 8;
+/// The largest `|beta| s²` the duplications reach: the series at `z/16` stays in its range.
+const Z_MAX: f64 = 40.0;
+const Z_SERIES: f64 = 2.5;
+/// The scale window in which no intermediate can under- or overflow (checked per lane).
+const SCALE_MIN: f64 = 1e-100;
+const SCALE_MAX: f64 = 1e100;
+
+/// How a lane's drift was solved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LaneStatus {
+    /// By the lane-parallel iteration, after `iterations` evaluations.
+    Lanes { iterations: u32 },
+    /// By the scalar solver (outside the lane form's range, or not converged in time).
+    Scalar { iterations: u32 },
+    /// Not at all: the scalar solver's error.
+    Failed(SolverError),
+}
+
+/// The Kepler flow over `h` of every lane, as Lagrange coefficients and what the caller
+/// needs around them.
+#[derive(Clone, Copy, Debug)]
+pub struct LaneFlow<const L: usize> {
+    pub f_minus_1: Lanes<L>,
+    pub g: Lanes<L>,
+    pub fdot: Lanes<L>,
+    pub gdot_minus_1: Lanes<L>,
+    /// The squared pericentre distance if the drift passed a pericentre, else infinity.
+    pub pericentre_r2: Lanes<L>,
+    pub status: [LaneStatus; L],
+}
+
+#[inline(always)]
+fn lanes<const L: usize>(f: impl FnMut(usize) -> f64) -> Lanes<L> {
+    std::array::from_fn(f)
+}
+
+/// `c2(z)` and `c3(z)` by their Taylor series (Estrin, 12 terms), `|z| <= 2.5`.
+#[inline(always)]
+fn stumpff_series(z: f64) -> (f64, f64) {
+    universal::stumpff_c2_c3_series(z)
+}
+
+/// `[G0, G1, G2, G3](s)` for every lane, `|beta s²| <= Z_MAX`: the series at `u = s/2`
+/// (or `s/4`), then one (or two) duplications. Even a short arc is duplicated once: the
+/// series' own `G1 = s (1 - z c3)`, `G2 = s² c2` carry a round-off whose effect on the
+/// energy does not average away (measured: a per-step mean of 0.04 of its spread at
+/// dt = P/10), while `G1 = 2 G0(u) G1(u)`, `G2 = 2 G1(u)²` do not (mean within noise).
+#[inline(always)]
+fn g_functions<const L: usize>(beta: &Lanes<L>, s: &Lanes<L>) -> [Lanes<L>; 4] {
+    let mut g = [[0.0; L]; 4];
+    for l in 0..L {
+        let z = beta[l] * (s[l] * s[l]);
+        // Two duplications beyond |z| = 10; the scalings by 1/4, 1/16, 1/2, 1/4 are exact.
+        let twice = z.abs() > 4.0 * Z_SERIES;
+        let (zk, u) = if twice {
+            (z * (1.0 / 16.0), s[l] * 0.25)
+        } else {
+            (z * 0.25, s[l] * 0.5)
+        };
+        let (c2, c3) = stumpff_series(zk);
+        let u2 = u * u;
+        let (mut g0, mut g1, mut g2, mut g3) =
+            duplicate(beta[l], 1.0 - zk * c2, u * (1.0 - zk * c3), u2 * c2, u2 * u * c3);
+        let (e0, e1, e2, e3) = duplicate(beta[l], g0, g1, g2, g3);
+        if twice {
+            (g0, g1, g2, g3) = (e0, e1, e2, e3);
+        }
+        g[0][l] = g0;
+        g[1][l] = g1;
+        g[2][l] = g2;
+        g[3][l] = g3;
+    }
+    g
+}
+
+/// The G-functions at `2u` from those at `u` (addition theorems of sin/cos of `x = sqrt(beta) u`).
+#[inline(always)]
+fn duplicate(beta: f64, g0: f64, g1: f64, g2: f64, g3: f64) -> (f64, f64, f64, f64) {
+    let g2d = 2.0 * (g1 * g1);
+    (1.0 - beta * g2d, 2.0 * (g0 * g1), g2d, 2.0 * (g3 + g1 * g2))
+}
+
+/// The 5th-order series reversion of Kepler's equation, and whether the arc is short
+/// enough for it (`universal::starter`'s test, in the state's units).
+#[inline(always)]
+fn series_guess(r0: f64, eta: f64, zeta: f64, beta: f64, h: f64) -> (f64, bool) {
+    let y = h / r0;
+    let t2 = 0.5 * eta * y / r0;
+    let t3 = zeta * (1.0 / 6.0) * (y * y) / r0;
+    let t4 = -beta * (y * y) * t2 * (1.0 / 12.0);
+    let t5 = -beta * (y * y) * t3 * (1.0 / 20.0);
+    let b2 = -t2;
+    let b3 = 2.0 * t2 * t2 - t3;
+    let b4 = -5.0 * t2 * t2 * t2 + 5.0 * t2 * t3 - t4;
+    let b5 = 14.0 * t2 * t2 * t2 * t2 - 21.0 * t2 * t2 * t3 + 6.0 * t2 * t4 + 3.0 * t3 * t3 - t5;
+    let short = b2.abs() < 0.15 && b3.abs() < 0.02 && b4.abs() < 3e-3 && b5.abs() < 5e-4;
+    (y * (1.0 + (b2 + (b3 + (b4 + b5)))), short)
+}
+
+/// The guess beyond a short arc: `universal`'s regime starters in its units (`|r0| = 1`,
+/// `gm = 1`), time reversed for `h < 0`. Scalar (it takes logarithms and an arctangent):
+/// run only for the lanes that need it.
+#[inline(never)]
+fn regime_guess(gm: f64, r0: f64, eta: f64, vv: f64, h: f64) -> f64 {
+    let vc2 = gm / r0;
+    let time_unit = r0 / vc2.sqrt();
+    let sgn = if h < 0.0 { -1.0 } else { 1.0 };
+    let eta_u = sgn * eta / (r0 * vc2.sqrt());
+    let vv_u = vv / vc2;
+    let beta_u = 2.0 - vv_u;
+    let tau = h.abs() / time_unit;
+    let su = universal::cold_starter(eta_u, vv_u - 1.0, beta_u, tau);
+    // s in the state's units: s_u * time_unit / r0.
+    sgn * su * (time_unit / r0)
+}
+
+/// The Kepler flow over `h` (the same for every lane) of `L` states `(r0, v0)`.
+#[inline(always)]
+pub fn kepler_flow<const L: usize>(
+    gm: f64,
+    h: f64,
+    r: &[Lanes<L>; 3],
+    v: &[Lanes<L>; 3],
+) -> LaneFlow<L> {
+    kepler_flow_times(gm, &[h; L], r, v)
+}
+
+/// As [`kepler_flow`], with a time per lane. Inlined, so that it is compiled with the
+/// vector instructions of its caller's kernel.
+#[inline(always)]
+pub fn kepler_flow_times<const L: usize>(
+    gm: f64,
+    h: &Lanes<L>,
+    r: &[Lanes<L>; 3],
+    v: &[Lanes<L>; 3],
+) -> LaneFlow<L> {
+    let r0: Lanes<L> = lanes(|l| (r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l]).sqrt());
+    let eta: Lanes<L> = lanes(|l| r[0][l] * v[0][l] + r[1][l] * v[1][l] + r[2][l] * v[2][l]);
+    let vv: Lanes<L> = lanes(|l| v[0][l] * v[0][l] + v[1][l] * v[1][l] + v[2][l] * v[2][l]);
+    let beta: Lanes<L> = lanes(|l| 2.0 * gm / r0[l] - vv[l]);
+    let zeta: Lanes<L> = lanes(|l| gm - beta[l] * r0[l]);
+    // Mean motion (its hyperbolic analogue when beta < 0): |beta|^(3/2) / gm.
+    let travel: Lanes<L> = lanes(|l| beta[l].abs() * beta[l].abs().sqrt() / gm * h[l].abs());
+
+    // Lanes the lane form covers: finite, in the scale window, about half a period at most
+    // (then |E - E0| <= 1.01 pi + 2e, and |beta| s² <= Z_MAX).
+    let mut active = [false; L];
+    for l in 0..L {
+        let vscale = vv[l] * r0[l] / gm;
+        active[l] = r0[l] >= SCALE_MIN
+            && r0[l] <= SCALE_MAX
+            && vscale <= SCALE_MAX
+            && (vscale >= SCALE_MIN || vv[l] == 0.0)
+            && gm >= SCALE_MIN
+            && gm <= SCALE_MAX
+            && (h[l].abs() >= SCALE_MIN * r0[l] / (gm / r0[l]).sqrt())
+            && h[l].abs() <= SCALE_MAX
+            && eta[l].is_finite()
+            && (beta[l] <= 0.0 || travel[l] <= 1.01 * PI);
+    }
+
+    // Guesses: a short arc's series, else the regime starters.
+    let mut s = [0.0; L];
+    let mut long = [false; L];
+    for l in 0..L {
+        let (series, short) = series_guess(r0[l], eta[l], zeta[l], beta[l], h[l]);
+        s[l] = series;
+        long[l] = active[l] && !short;
+    }
+    if long.iter().any(|&c| c) {
+        for l in 0..L {
+            if long[l] {
+                s[l] = regime_guess(gm, r0[l], eta[l], vv[l], h[l]);
+            }
+        }
+    }
+
+    // The bracket: s has the sign of h; |beta| s² <= Z_MAX is the lane form's reach.
+    let mut lo = [0.0; L];
+    let mut hi = [0.0; L];
+    for l in 0..L {
+        let reach = if beta[l] != 0.0 {
+            (Z_MAX / beta[l].abs()).sqrt()
+        } else {
+            f64::MAX
+        };
+        // Also s <= |h| / r_min with r >= r0 (1 - e)... not known cheaply; the reach will do.
+        let reach = reach.min(f64::MAX);
+        if h[l] > 0.0 {
+            (lo[l], hi[l]) = (0.0, reach);
+        } else {
+            (lo[l], hi[l]) = (-reach, 0.0);
+        }
+        if !(s[l] > lo[l] && s[l] < hi[l]) {
+            s[l] = 0.5 * lo[l] + 0.5 * hi[l];
+        }
+    }
+
+    let mut root_s = [0.0; L];
+    let mut iterations = [0u32; L];
+    let mut done = [false; L];
+    let mut it = 0;
+    while it < MAX_ITER && (0..L).any(|l| active[l] && !done[l]) {
+        it += 1;
+        let g = g_functions(&beta, &s);
+        for l in 0..L {
+            let (g0, g1, g2, g3) = (g[0][l], g[1][l], g[2][l], g[3][l]);
+            let f = r0[l] * s[l] + eta[l] * g2 + zeta[l] * g3 - h[l];
+            let fp = r0[l] + eta[l] * g1 + zeta[l] * g2;
+            let fpp = eta[l] * g0 + zeta[l] * g1;
+            // Laguerre–Conway (n = 5), F' = r > 0.
+            let disc = (16.0 * fp * fp - 20.0 * f * fpp).abs().sqrt();
+            let ds = -5.0 * f / (fp + disc);
+            // The error this step leaves: K ds³, K = (3/32)(F''/F')² + |F'''|/(6 F').
+            let ifp = 1.0 / fp;
+            let fppp = gm - beta[l] * fp;
+            let kk = 0.09375 * (fpp * ifp) * (fpp * ifp) + fppp.abs() * ifp * (1.0 / 6.0);
+            let ads = ds.abs();
+            let converged = ads <= 1e-3 * s[l].abs()
+                && ads * ads * beta[l].abs() <= 1e-6
+                && 4.0 * kk * ads * ads * ads <= 1e-17 * s[l].abs();
+            let running = active[l] && !done[l];
+            // The bracket shrinks with every evaluation (F is increasing).
+            if running && f.is_finite() {
+                if f < 0.0 {
+                    lo[l] = s[l];
+                } else {
+                    hi[l] = s[l];
+                }
+            }
+            if running && converged && fp > 0.0 {
+                root_s[l] = s[l] + ds;
+                iterations[l] = it;
+                done[l] = true;
+            } else if running {
+                let cand = s[l] + ds;
+                s[l] = if cand > lo[l] && cand < hi[l] {
+                    cand
+                } else {
+                    lo[l] + 0.5 * (hi[l] - lo[l])
+                };
+            }
+        }
+    }
+
+    // The G-functions at the root, evaluated afresh: carrying them there by a Taylor
+    // shift from the last iterate is cheaper, but its round-off biases the energy (per
+    // step, measured: mean 0.14 of the spread at P/137.3; none left when evaluated).
+    let root_g = g_functions(&beta, &root_s);
+    let mut out = LaneFlow {
+        f_minus_1: [0.0; L],
+        g: [0.0; L],
+        fdot: [0.0; L],
+        gdot_minus_1: [0.0; L],
+        pericentre_r2: [f64::INFINITY; L],
+        status: [LaneStatus::Lanes { iterations: 0 }; L],
+    };
+    for l in 0..L {
+        let (g0, g1, g2) = (root_g[0][l], root_g[1][l], root_g[2][l]);
+        let r_end = r0[l] + eta[l] * g1 + zeta[l] * g2;
+        let f_minus_1 = -gm * g2 / r0[l];
+        let g = r0[l] * g1 + eta[l] * g2;
+        let rr = accurate_radius(r, v, l, f_minus_1, g, r0[l], r_end);
+        out.f_minus_1[l] = f_minus_1;
+        out.g[l] = g;
+        out.fdot[l] = -gm * g1 / (r0[l] * rr);
+        out.gdot_minus_1[l] = -gm * g2 / rr;
+        // A drift of at most half a period passes at most one pericentre, where r·v
+        // turns from negative to positive (in the direction of time).
+        let sigma_end = eta[l] * g0 + zeta[l] * g1;
+        let passed = h[l] * eta[l] < 0.0 && h[l] * sigma_end >= 0.0;
+        let hx = r[1][l] * v[2][l] - r[2][l] * v[1][l];
+        let hy = r[2][l] * v[0][l] - r[0][l] * v[2][l];
+        let hz = r[0][l] * v[1][l] - r[1][l] * v[0][l];
+        let h2 = hx * hx + hy * hy + hz * hz;
+        // q = h²/(gm (1 + e)), e² = 1 - beta h²/gm².
+        let e = (1.0 - beta[l] * h2 / (gm * gm)).max(0.0).sqrt();
+        let q = h2 / (gm * (1.0 + e));
+        out.pericentre_r2[l] = if passed { q * q } else { f64::INFINITY };
+        out.status[l] = LaneStatus::Lanes {
+            iterations: iterations[l],
+        };
+        let finite = out.f_minus_1[l].is_finite()
+            && out.g[l].is_finite()
+            && out.fdot[l].is_finite()
+            && out.gdot_minus_1[l].is_finite();
+        if !(active[l] && done[l] && rr > 0.0 && finite) {
+            scalar_lane(gm, h[l], r, v, l, it, &mut out);
+        }
+    }
+    out
+}
+
+/// `|r(h)|` for `fdot` and `gdot - 1`. The solver's `r0 + eta G1 + zeta G2` cancels when
+/// the drift ends much closer in than it started (towards a pericentre): its error is
+/// then ~eps r0, many times the rounding floor eps r of the end point, and it would enter
+/// the velocity through `1/r`. There the norm of the new position `r0 + ((f-1) r0 + g v0)`
+/// is used instead.
+#[inline(always)]
+fn accurate_radius<const L: usize>(
+    r: &[Lanes<L>; 3],
+    v: &[Lanes<L>; 3],
+    l: usize,
+    f_minus_1: f64,
+    g: f64,
+    r0: f64,
+    r_solver: f64,
+) -> f64 {
+    let x = r[0][l] + (f_minus_1 * r[0][l] + g * v[0][l]);
+    let y = r[1][l] + (f_minus_1 * r[1][l] + g * v[1][l]);
+    let z = r[2][l] + (f_minus_1 * r[2][l] + g * v[2][l]);
+    let norm = (x * x + y * y + z * z).sqrt();
+    if r_solver < 0.5 * r0 {
+        norm
+    } else {
+        r_solver
+    }
+}
+
+/// Solves lane `l` by the scalar solver: outside the lane form's range, or not converged.
+#[cold]
+#[inline(never)]
+fn scalar_lane<const L: usize>(
+    gm: f64,
+    h: f64,
+    r: &[Lanes<L>; 3],
+    v: &[Lanes<L>; 3],
+    l: usize,
+    lane_iterations: u32,
+    out: &mut LaneFlow<L>,
+) {
+    let r0 = [r[0][l], r[1][l], r[2][l]];
+    let v0 = [v[0][l], v[1][l], v[2][l]];
+    match universal::lagrange_with_iterations(gm, r0, v0, h) {
+        Ok((c, iterations)) => {
+            let LagrangeCoefficients {
+                f_minus_1,
+                g,
+                fdot,
+                gdot_minus_1,
+            } = c;
+            out.f_minus_1[l] = f_minus_1;
+            out.g[l] = g;
+            out.fdot[l] = fdot;
+            out.gdot_minus_1[l] = gdot_minus_1;
+            out.status[l] = LaneStatus::Scalar {
+                iterations: iterations + lane_iterations,
+            };
+            let r1: [f64; 3] = std::array::from_fn(|i| r0[i] + (f_minus_1 * r0[i] + g * v0[i]));
+            let v1: [f64; 3] = std::array::from_fn(|i| v0[i] + (fdot * r0[i] + gdot_minus_1 * v0[i]));
+            out.pericentre_r2[l] = pericentre_r2_passed(gm, r0, v0, r1, v1, h);
+        }
+        Err(e) => {
+            out.status[l] = LaneStatus::Failed(e);
+            out.f_minus_1[l] = f64::NAN;
+            out.g[l] = f64::NAN;
+            out.fdot[l] = f64::NAN;
+            out.gdot_minus_1[l] = f64::NAN;
+            out.pericentre_r2[l] = if e == SolverError::Singular {
+                0.0
+            } else {
+                f64::INFINITY
+            };
+        }
+    }
+}
+
+/// The squared pericentre distance of the Kepler orbit through (r0, v0) if the drift over
+/// a time `h` (either sign, any length) to (r1, v1) passes its pericentre, else infinity.
+pub fn pericentre_r2_passed(
+    gm: f64,
+    r0: [f64; 3],
+    v0: [f64; 3],
+    r1: [f64; 3],
+    v1: [f64; 3],
+    h: f64,
+) -> f64 {
+    use nalgebra::Vector3;
+    let (r0, v0, r1, v1) = (
+        Vector3::from(r0),
+        Vector3::from(v0),
+        Vector3::from(r1),
+        Vector3::from(v1),
+    );
+    let r = r0.norm();
+    let (sigma0, sigma1) = (r0.dot(&v0), r1.dot(&v1));
+    let h2 = r0.cross(&v0).norm_squared();
+    let inv_a = 2.0 / r - v0.norm_squared() / gm;
+    let passed = if inv_a > 0.0 {
+        // Bound: the drift passes a pericentre when its span of mean anomaly holds a
+        // multiple of 2π. e cos E = 1 − r/a, e sin E = r·v/√(GM a), M = E − e sin E.
+        let e_sin = sigma0 * (inv_a / gm).sqrt();
+        let m0 = e_sin.atan2(1.0 - r * inv_a) - e_sin;
+        let m1 = m0 + (gm * inv_a).sqrt() * inv_a * h;
+        let (lo, hi) = if h > 0.0 { (m0, m1) } else { (m1, m0) };
+        (lo / TAU).ceil() <= (hi / TAU).floor()
+    } else {
+        // Unbound: r·v changes sign once, at the pericentre.
+        (sigma0 < 0.0) != (sigma1 < 0.0)
+    };
+    if passed {
+        // q = ℓ/(1 + e), with e² = 1 − h²/(GM a).
+        let e = (1.0 - h2 * inv_a / gm).max(0.0).sqrt();
+        let q = h2 / (gm * (1.0 + e));
+        q * q
+    } else {
+        f64::INFINITY
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    /// xorshift64*: small and deterministic.
+    struct Rng(u64);
+    impl Rng {
+        fn uni(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, a: f64, b: f64) -> f64 {
+            a + (b - a) * self.uni()
+        }
+    }
+
+    /// A state of pericentre distance q, eccentricity e, true anomaly nu, random plane.
+    fn state(rng: &mut Rng, gm: f64, q: f64, e: f64, nu: f64) -> ([f64; 3], [f64; 3]) {
+        let (i, w) = (rng.range(0.0, PI), rng.range(0.0, TAU));
+        let p = Vector3::new(w.cos(), w.sin() * i.cos(), w.sin() * i.sin());
+        let n = Vector3::new(0.0, -i.sin(), i.cos());
+        let qv = n.cross(&p);
+        let ell = q * (1.0 + e);
+        let r = ell / (1.0 + e * nu.cos());
+        let k = (gm / ell).sqrt();
+        let pos = p * (r * nu.cos()) + qv * (r * nu.sin());
+        let vel = p * (-k * nu.sin()) + qv * (k * (e + nu.cos()));
+        (pos.into(), vel.into())
+    }
+
+    /// A true anomaly inside the orbit's range (hyperbolas: within the asymptotes).
+    fn anomaly(rng: &mut Rng, e: f64) -> f64 {
+        if e < 1.0 {
+            rng.range(-PI, PI)
+        } else {
+            0.95 * rng.range(-1.0, 1.0) * (-1.0 / e).acos()
+        }
+    }
+
+    fn block<const L: usize>(states: &[([f64; 3], [f64; 3])]) -> ([Lanes<L>; 3], [Lanes<L>; 3]) {
+        let mut r = [[0.0; L]; 3];
+        let mut v = [[0.0; L]; 3];
+        for l in 0..L {
+            let (a, b) = states[l % states.len()];
+            for i in 0..3 {
+                r[i][l] = a[i];
+                v[i][l] = b[i];
+            }
+        }
+        (r, v)
+    }
+
+    fn end_state<const L: usize>(
+        f: &LaneFlow<L>,
+        r: &[Lanes<L>; 3],
+        v: &[Lanes<L>; 3],
+        l: usize,
+    ) -> ([f64; 3], [f64; 3]) {
+        (
+            std::array::from_fn(|i| r[i][l] + (f.f_minus_1[l] * r[i][l] + f.g[l] * v[i][l])),
+            std::array::from_fn(|i| v[i][l] + (f.fdot[l] * r[i][l] + f.gdot_minus_1[l] * v[i][l])),
+        )
+    }
+
+    fn rel(a: [f64; 3], b: [f64; 3]) -> f64 {
+        (Vector3::from(a) - Vector3::from(b)).norm() / Vector3::from(b).norm()
+    }
+
+    #[test]
+    fn lanes_agree_with_the_scalar_solver_in_every_regime() {
+        let mut rng = Rng(0x5eed);
+        // (e range, time range in units of the pericentre time scale sqrt(q³/gm))
+        let regimes: [(f64, f64, f64); 6] = [
+            (0.0, 0.7, 3.0),
+            (0.9, 0.999, 30.0),
+            (1.0 - 1e-6, 1.0 + 1e-6, 30.0),
+            (1.1, 5.0, 30.0),
+            (0.3, 0.6, 3000.0),
+            (2.0, 30.0, 1e4),
+        ];
+        for (e_lo, e_hi, t_max) in regimes {
+            for _ in 0..400 {
+                let gm = 10f64.powf(rng.range(-3.0, 3.0));
+                let q = 10f64.powf(rng.range(-3.0, 3.0));
+                let e = rng.range(e_lo, e_hi);
+                let nu = anomaly(&mut rng, e);
+                let states: Vec<_> = (0..8).map(|_| state(&mut rng, gm, q, e, nu)).collect();
+                let (r, v) = block::<8>(&states);
+                let unit = (q * q * q / gm).sqrt();
+                let h: Lanes<8> = std::array::from_fn(|_| unit * rng.range(-t_max, t_max));
+                let flow = kepler_flow_times(gm, &h, &r, &v);
+                for l in 0..8 {
+                    let (r1, v1) = end_state(&flow, &r, &v, l);
+                    let (rs, vs) = universal::propagate(gm, states[l].0, states[l].1, h[l]).unwrap();
+                    let tol = if (e - 1.0).abs() < 1e-3 { 1e-9 } else { 1e-11 };
+                    assert!(
+                        rel(r1, rs) < tol && rel(v1, vs) < tol,
+                        "e = {e}, h = {}, {:?}: {} {}",
+                        h[l],
+                        flow.status[l],
+                        rel(r1, rs),
+                        rel(v1, vs)
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_lane_does_not_depend_on_its_neighbours_or_the_block_width() {
+        let mut rng = Rng(7);
+        for _ in 0..300 {
+            let e = rng.range(0.0, 3.0);
+            let nu = anomaly(&mut rng, e);
+            let states: Vec<_> = (0..8)
+                .map(|_| {
+                    let q = rng.range(0.3, 2.0);
+                    state(&mut rng, 1.0, q, e, nu)
+                })
+                .collect();
+            let h = rng.range(-10.0, 10.0);
+            let alone = {
+                let (r, v) = block::<1>(&states[..1]);
+                kepler_flow(1.0, h, &r, &v)
+            };
+            let (r, v) = block::<8>(&states);
+            let wide = kepler_flow(1.0, h, &r, &v);
+            assert_eq!(
+                [alone.f_minus_1[0], alone.g[0], alone.fdot[0], alone.gdot_minus_1[0]].map(f64::to_bits),
+                [wide.f_minus_1[0], wide.g[0], wide.fdot[0], wide.gdot_minus_1[0]].map(f64::to_bits)
+            );
+        }
+    }
+
+    #[test]
+    fn negative_time_is_the_time_reverse_bit_for_bit() {
+        let mut rng = Rng(11);
+        for _ in 0..300 {
+            let e = rng.range(0.0, 3.0);
+            let (q, nu) = (rng.range(0.3, 2.0), anomaly(&mut rng, e));
+            let (r0, v0) = state(&mut rng, 1.0, q, e, nu);
+            let h = rng.range(0.01, 5.0);
+            let minus_v = [-v0[0], -v0[1], -v0[2]];
+            let (ra, va) = block::<1>(&[(r0, v0)]);
+            let (rb, vb) = block::<1>(&[(r0, minus_v)]);
+            let back = kepler_flow(1.0, -h, &ra, &va);
+            let fwd = kepler_flow(1.0, h, &rb, &vb);
+            assert_eq!(back.f_minus_1[0].to_bits(), fwd.f_minus_1[0].to_bits());
+            assert_eq!(back.g[0].to_bits(), (-fwd.g[0]).to_bits());
+            assert_eq!(back.fdot[0].to_bits(), (-fwd.fdot[0]).to_bits());
+            assert_eq!(back.gdot_minus_1[0].to_bits(), fwd.gdot_minus_1[0].to_bits());
+        }
+    }
+
+    #[test]
+    fn the_pericentre_passed_comes_from_the_drift() {
+        // e = 0.9, a = 1 (q = 0.1, P = 2π) at true anomaly ∓90°: the pericentre is
+        // 0.0093 P ahead (behind).
+        let mut rng = Rng(5);
+        let before = state(&mut rng, 1.0, 0.1, 0.9, -0.5 * PI);
+        let after = state(&mut rng, 1.0, 0.1, 0.9, 0.5 * PI);
+        for (start, h, passes) in [
+            (before, 0.005 * TAU, false),
+            (before, 0.02 * TAU, true),
+            (before, 0.45 * TAU, true),
+            (before, -0.02 * TAU, false),
+            (after, -0.02 * TAU, true),
+            (after, 0.02 * TAU, false),
+        ] {
+            let (r, v) = block::<1>(&[start]);
+            let flow = kepler_flow(1.0, h, &r, &v);
+            assert!(matches!(flow.status[0], LaneStatus::Lanes { .. }));
+            if passes {
+                assert!((flow.pericentre_r2[0].sqrt() - 0.1).abs() < 1e-15, "{h}");
+            } else {
+                assert_eq!(flow.pericentre_r2[0], f64::INFINITY, "{h}");
+            }
+        }
+    }
+
+    #[test]
+    fn out_of_range_lanes_go_to_the_scalar_solver_alone() {
+        let circ = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+        let bad = ([1.0, 0.0, 0.0], [0.0, 1e300, 0.0]);
+        let (r, v) = block::<4>(&[circ, bad, circ, circ]);
+        // 10 periods: the lane form covers half a period, the scalar solver reduces it.
+        let flow = kepler_flow(1.0, 10.0 * TAU + 0.5, &r, &v);
+        assert!(matches!(flow.status[0], LaneStatus::Scalar { .. }));
+        assert_eq!(flow.status[1], LaneStatus::Failed(SolverError::NonFinite));
+        let (r1, _) = end_state(&flow, &r, &v, 0);
+        assert!(rel(r1, [0.5f64.cos(), 0.5f64.sin(), 0.0]) < 1e-13);
+    }
+
+    /// Laguerre–Conway corrections per drift along runs of 200 drifts of `P/per_period`,
+    /// 256 orbits with e uniform in [e_lo, e_hi] (sorted).
+    fn counts(e_lo: f64, e_hi: f64, per_period: f64) -> Vec<u32> {
+        let mut rng = Rng(3);
+        let mut out = Vec::new();
+        for _ in 0..32 {
+            let states: Vec<_> = (0..8)
+                .map(|_| {
+                    let e = rng.range(e_lo, e_hi);
+                    let nu = rng.range(-PI, PI);
+                    state(&mut rng, 1.0, 1.0 - e, e, nu)
+                })
+                .collect();
+            let (mut r, mut v) = block::<8>(&states);
+            for _ in 0..200 {
+                let flow = kepler_flow(1.0, TAU / per_period, &r, &v);
+                for l in 0..8 {
+                    match flow.status[l] {
+                        LaneStatus::Lanes { iterations } => out.push(iterations),
+                        other => panic!("{other:?}"),
+                    }
+                    let (r1, v1) = end_state(&flow, &r, &v, l);
+                    for i in 0..3 {
+                        r[i][l] = r1[i];
+                        v[i][l] = v1[i];
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
+    #[test]
+    fn drifts_converge_within_a_few_corrections() {
+        // The measured counts of the integrators' drifts (shown with -- --nocapture);
+        // every drift converges in the lane form, none is handed to the scalar solver.
+        for (e_lo, e_hi, per, median_max) in [
+            (0.0, 0.7, 137.3, 1),
+            (0.0, 0.7, 10.0, 2),
+            (0.0, 0.7, 2.0, 4),
+            (0.9, 0.99, 10.0, 4),
+        ] {
+            let c = counts(e_lo, e_hi, per);
+            let (median, p99, max) = (c[c.len() / 2], c[c.len() * 99 / 100], c[c.len() - 1]);
+            let mean = c.iter().sum::<u32>() as f64 / c.len() as f64;
+            eprintln!("e in [{e_lo}, {e_hi}], dt = P/{per}: median {median}, p99 {p99}, max {max}, mean {mean:.2}");
+            assert!(median <= median_max, "P/{per}: median {median}");
+        }
+    }
+}
