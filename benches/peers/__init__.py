@@ -61,6 +61,8 @@ PEERS: dict[str, Peer] = {p.name: p for p in [
        "REBOUND leapfrog (DKD), one simulation, orbits as test particles", cost=5),
     _p("rebound-leapfrog-loop", "rebound_peer", "leapfrog_loop",
        "REBOUND leapfrog (DKD), Python loop over two-body simulations", cost=50),
+    _p("rebound-whfast-testparticles", "rebound_peer", "whfast_testparticles",
+       "REBOUND WHFast, one simulation, orbits as test particles", cost=5),
     _p("rebound-whfast-loop", "rebound_peer", "whfast_loop",
        "REBOUND WHFast, Python loop over two-body simulations", cost=150),
     _p("rebound-ias15", "rebound_peer", "ias15",

@@ -14,6 +14,9 @@ phase of the Stormer-Verlet map, so its energy errors differ slightly from a KDK
         one simulation, the n orbits as test particles (N_active = 1).
     leapfrog_loop(y0, steps, dt, *, repeats=3, warmup=0) -> PeerResult
         a Python loop over n two-body simulations, REBOUND leapfrog.
+    whfast_testparticles(y0, steps, dt, *, safe_mode=True, repeats=3, warmup=1) -> PeerResult
+        one simulation, the n orbits as test particles, WHFast: one Kepler drift per
+        orbit and step (the central body's kick on a test particle is inside the drift).
     whfast_loop(y0, steps, dt, *, safe_mode=True, repeats=3, warmup=0) -> PeerResult
         a Python loop over n two-body simulations, WHFast (Kepler drift: exact for a
         pure two-body problem up to round-off, so its energy error is ~1e-15).
@@ -38,7 +41,8 @@ except Exception as exc:  # pragma: no cover - depends on the environment
     rebound = None
     _IMPORT_EXC = exc
 
-__all__ = ["available", "leapfrog_testparticles", "leapfrog_loop", "whfast_loop", "ias15"]
+__all__ = ["available", "leapfrog_testparticles", "leapfrog_loop", "whfast_testparticles", "whfast_loop",
+           "ias15", "whfast_testparticle_sim", "testparticle_states"]
 
 
 def available() -> str | None:
@@ -90,6 +94,20 @@ def _testparticle_sim(y: np.ndarray, integrator: str, dt: float):
     return sim
 
 
+def whfast_testparticle_sim(y0, dt: float, *, safe_mode: bool = True):
+    """A REBOUND WHFast simulation of the orbits `y0` as test particles of a unit mass."""
+    _require()
+    sim = _testparticle_sim(as_states(y0), "whfast", dt)
+    _set_integrator_field(sim, "safe_mode", 1 if safe_mode else 0)
+    return sim
+
+
+def testparticle_states(sim) -> np.ndarray:
+    """The test particles' states relative to the central body (synchronised first)."""
+    sim.synchronize()
+    return _testparticle_states(sim)
+
+
 def _testparticle_states(sim) -> np.ndarray:
     data = np.zeros((sim.N, 6))
     sim.serialize_particle_data(xyzvxvyvz=data)
@@ -128,6 +146,27 @@ def leapfrog_testparticles(y0, steps: int, dt: float, *, repeats: int = 3,
                       n=y.shape[0], steps=steps, dt=dt, energy_error=energy_error(y, final),
                       info={"method": "leapfrog", "scheme": "DKD", "rebound": _version(),
                             "N_active": 1, "layout": "one simulation, test particles"})
+
+
+def whfast_testparticles(y0, steps: int, dt: float, *, safe_mode: bool = True, repeats: int = 3,
+                         warmup: int = 1) -> PeerResult:
+    """One REBOUND simulation: unit mass + the n orbits as test particles, WHFast."""
+    _require()
+    y = as_states(y0)
+    steps, dt = check_steps_dt(steps, dt)
+
+    def run(sim):
+        sim.steps(steps)
+        return sim
+
+    timing, sim = measure(run, setup=lambda: (whfast_testparticle_sim(y, dt, safe_mode=safe_mode),),
+                          repeats=repeats, warmup=warmup)
+    final = testparticle_states(sim)
+    return PeerResult(name="rebound-whfast-testparticles" + ("" if safe_mode else "-unsafe"), final=final,
+                      timing=timing, n=y.shape[0], steps=steps, dt=dt, energy_error=energy_error(y, final),
+                      info={"method": "whfast", "scheme": "Wisdom-Holman (Kepler drift)",
+                            "safe_mode": bool(safe_mode), "rebound": _version(), "N_active": 1,
+                            "layout": "one simulation, test particles"})
 
 
 def _loop(y: np.ndarray, steps: int, dt: float, integrator: str, repeats: int, warmup: int,
