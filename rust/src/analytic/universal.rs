@@ -96,6 +96,8 @@
 
 use std::f64::consts::{PI, TAU};
 
+use nalgebra::Vector3;
+
 /// Lagrange coefficients of the Kepler flow over time t, written so that the
 /// increments are accurate (f-1 and gdot-1 are computed directly, never as f - 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -142,49 +144,22 @@ const Z_SERIES: f64 = 2.5;
 const MT_SMALL: f64 = 0.04;
 
 #[inline]
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline]
-fn scale3(k: f64, a: [f64; 3]) -> [f64; 3] {
-    [k * a[0], k * a[1], k * a[2]]
-}
-
-#[inline]
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-#[inline]
 fn all_finite(a: [f64; 3]) -> bool {
     a[0].is_finite() && a[1].is_finite() && a[2].is_finite()
 }
 
-/// Euclidean norm; rescales when the plain sum of squares would under- or
-/// overflow.
+/// Euclidean norm; rescales when the plain sum of squares would under- or overflow.
 #[inline]
-fn norm3(a: [f64; 3]) -> f64 {
-    let s = dot(a, a);
+fn scaled_norm(a: &Vector3<f64>) -> f64 {
+    let s = a.norm_squared();
     if s > 1e-290 && s < 1e290 {
         return s.sqrt();
     }
-    norm3_scaled(a)
-}
-
-#[cold]
-#[inline(never)]
-fn norm3_scaled(a: [f64; 3]) -> f64 {
-    let m = a[0].abs().max(a[1].abs()).max(a[2].abs());
+    let m = a.amax();
     if m == 0.0 || !m.is_finite() {
         return m;
     }
-    let b = [a[0] / m, a[1] / m, a[2] / m];
-    m * dot(b, b).sqrt()
+    m * a.unscale(m).norm()
 }
 
 /// `c2(z) = (1 - cos sqrt z) / z` and `c3(z) = (sqrt z - sin sqrt z) / z^(3/2)`
@@ -640,7 +615,8 @@ pub(crate) fn lagrange_with_iterations(
     if !(gm > 0.0) {
         return Err(SolverError::Singular);
     }
-    let r0n = norm3(r0);
+    let (r0v, v0v) = (Vector3::from(r0), Vector3::from(v0));
+    let r0n = scaled_norm(&r0v);
     if r0n == 0.0 {
         return Err(SolverError::Singular);
     }
@@ -653,13 +629,13 @@ pub(crate) fn lagrange_with_iterations(
     let ir0 = 1.0 / r0n;
     let ivc = (r0n * igm).sqrt(); // 1/vc
     let vc = (gm * ir0).sqrt();
-    let mut vv = dot(v0, v0) * (r0n * igm); // |v0|^2 / vc^2
-    let mut eta = dot(r0, v0) * ir0 * ivc; // r0.v0 / (|r0| vc)
+    let mut vv = v0v.norm_squared() * (r0n * igm); // |v0|^2 / vc^2
+    let mut eta = r0v.dot(&v0v) * ir0 * ivc; // r0.v0 / (|r0| vc)
     if !(vv.is_finite() && eta.is_finite()) {
         // |v0|^2 or r0.v0 overflowed: scale before squaring
-        let vs = scale3(ivc, v0);
-        vv = dot(vs, vs);
-        eta = dot(scale3(ir0, r0), vs);
+        let vs = v0v * ivc;
+        vv = vs.norm_squared();
+        eta = (r0v * ir0).dot(&vs);
     }
     let beta = 2.0 - vv;
     let zeta = vv - 1.0; // = 1 - beta
@@ -714,8 +690,8 @@ pub(crate) fn lagrange_with_iterations(
     }
     let (mut hyp_a, mut hyp_b) = (0.0, 0.0);
     if beta < 0.0 {
-        let h = cross(scale3(ir0, r0), scale3(ivc, v0)); // solver units
-        let e2 = 1.0 - beta * dot(h, h); // 1 + |beta| h^2
+        let h = (r0v * ir0).cross(&(v0v * ivc)); // solver units
+        let e2 = 1.0 - beta * h.norm_squared(); // 1 + |beta| h^2
         let es = eta_s * sb;
         if es < 0.0 {
             hyp_b = zeta - es;
@@ -818,23 +794,32 @@ mod tests {
         }
     }
 
+    fn v(a: [f64; 3]) -> Vector3<f64> {
+        Vector3::from(a)
+    }
+    fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+        v(a).dot(&v(b))
+    }
+    fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        v(a).cross(&v(b)).into()
+    }
     fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-        [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+        (v(a) + v(b)).into()
     }
     fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+        (v(a) - v(b)).into()
     }
     fn scale(k: f64, a: [f64; 3]) -> [f64; 3] {
-        [k * a[0], k * a[1], k * a[2]]
+        (v(a) * k).into()
     }
     fn neg(a: [f64; 3]) -> [f64; 3] {
-        scale(-1.0, a)
+        (-v(a)).into()
     }
     fn norm(a: [f64; 3]) -> f64 {
-        dot(a, a).sqrt()
+        v(a).norm()
     }
     fn rel(a: [f64; 3], b: [f64; 3]) -> f64 {
-        norm(sub(a, b)) / norm(b)
+        (v(a) - v(b)).norm() / v(b).norm()
     }
 
     /// Orthonormal perifocal basis (P, Q) of a random orientation.
