@@ -1,0 +1,147 @@
+"""The exact Kepler drift (`kepler`, the drift of `wh*`, `propagate_kepler`) against an
+independent extended-precision reference, its exact symmetries, and the collisions a
+drift passes inside a step."""
+
+from __future__ import annotations
+
+import math
+import zlib
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import keplerfast as kf
+from kepler_reference import flow
+
+EPS = 2.0**-52
+DRIFT_METHODS = ("kepler", "wh", "wh4", "wh6")
+
+
+def random_state(rng: np.random.Generator, e: float, q: float = 1.0, gm: float = 1.0) -> np.ndarray:
+    """A state on the conic (q, e) at a random true anomaly (inside the asymptotes), random plane."""
+    a = q / (1.0 - e)
+    limit = math.pi if e < 1.0 else 0.95 * math.acos(-1.0 / e)
+    nu = rng.uniform(-limit, limit)
+    return kf.state_from_elements(gm, a, e, rng.uniform(0, math.pi), rng.uniform(0, 2 * math.pi),
+                                  rng.uniform(0, 2 * math.pi), nu)
+
+
+# (name, eccentricity range, time range, tolerance in eps |r| with the time in periods N:
+#  the measured worst case of 300 pairs each, times ~2; the reduction of a long time modulo
+#  the period carries the period's own rounding, so that error grows like N)
+REGIMES = [
+    ("ellipse, half a period", (0.0, 0.7), 0.5, lambda n: 24.0),
+    ("ellipse, many periods", (0.0, 0.7), 100.0, lambda n: 24.0 + 150.0 * n),
+    ("eccentric ellipse", (0.9, 0.999), 0.5, lambda n: 600.0),
+    ("near-parabolic", (1.0 - 1e-6, 1.0 + 1e-6), None, lambda n: 24.0),
+    ("hyperbola", (1.1, 5.0), None, lambda n: 400.0),
+]
+
+
+@pytest.mark.parametrize("name,e_range,periods,tolerance", REGIMES, ids=[r[0] for r in REGIMES])
+def test_the_drift_matches_an_extended_precision_reference(name, e_range, periods, tolerance) -> None:
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
+    for _ in range(40):
+        e = rng.uniform(*e_range)
+        y0 = random_state(rng, e)
+        if e < 1.0 and periods is not None:
+            period = 2 * math.pi * (1.0 / (1.0 - e)) ** 1.5
+            t = rng.uniform(-periods, periods) * period
+            n = abs(t) / period
+        else:
+            t, n = rng.uniform(-20.0, 20.0), 0.0
+        got = kf.propagate_kepler(1.0, y0, t)
+        ref = np.array(flow(1.0, y0, t))
+        error = np.linalg.norm(got[:3] - ref[:3]) / (EPS * np.linalg.norm(ref[:3]))
+        assert error <= tolerance(n), f"{name}: e = {e!r}, t = {t!r}: {error:.1f} eps |r|"
+
+
+def test_a_kepler_step_is_the_flow_propagate_kepler_gives_bit_for_bit() -> None:
+    rng = np.random.default_rng(4)
+    y0 = np.array([random_state(rng, e) for e in rng.uniform(0, 0.95, 64)])
+    for dt in (2 * math.pi / 137.3, -0.7, 9.0):
+        step = kf.integrate(kf.Kepler(1.0), y0, dt, 1, method="kepler", compensated=False).final
+        assert np.array_equal(step, kf.propagate_kepler(1.0, y0, dt))
+
+
+def test_a_batch_of_drifts_equals_each_orbit_alone() -> None:
+    rng = np.random.default_rng(5)
+    y0 = np.array([random_state(rng, e) for e in rng.uniform(0, 3.0, 45)])
+    for method in DRIFT_METHODS:
+        system = kf.Kepler(1.0) if method == "kepler" else kf.Kepler(1.0, c=50.0)
+        batch = kf.integrate(system, y0, 0.3, 40, method=method).final
+        alone = np.array([kf.integrate(system, y, 0.3, 40, method=method).final for y in y0[::7]])
+        assert np.array_equal(batch[::7], alone), method
+
+
+eccentricities = st.floats(0.0, 3.0).filter(lambda e: abs(e - 1.0) > 1e-9)
+times = st.floats(-30.0, 30.0).filter(lambda t: abs(t) > 1e-6)
+
+
+@given(e=eccentricities, t=times, seed=st.integers(0, 2**32 - 1))
+def test_negative_time_is_the_exact_time_reverse(e: float, t: float, seed: int) -> None:
+    y0 = random_state(np.random.default_rng(seed), e)
+    reversed_v = np.concatenate([y0[:3], -y0[3:]])
+    back = kf.propagate_kepler(1.0, y0, -t)
+    fwd = kf.propagate_kepler(1.0, reversed_v, t)
+    assert np.array_equal(back, np.concatenate([fwd[:3], -fwd[3:]]))
+
+
+@given(e=eccentricities, t1=times, t2=times, seed=st.integers(0, 2**32 - 1))
+def test_drifts_compose_and_conserve(e: float, t1: float, t2: float, seed: int) -> None:
+    gm = 1.0
+    y0 = random_state(np.random.default_rng(seed), e)
+    one = kf.propagate_kepler(gm, y0, t1 + t2)
+    two = kf.propagate_kepler(gm, kf.propagate_kepler(gm, y0, t1), t2)
+    scale = np.linalg.norm(one[:3]) + np.linalg.norm(one[3:]) * (abs(t1) + abs(t2))
+    assert np.linalg.norm(two[:3] - one[:3]) <= 1e-11 * scale
+    system = kf.Kepler(gm)
+    e0, e1 = system.energy(y0), system.energy(two)
+    terms = float(np.dot(y0[3:], y0[3:]) / 2 + gm / np.linalg.norm(y0[:3]))
+    assert abs(e1 - e0) <= 64 * EPS * terms
+    h0, h1 = np.cross(y0[:3], y0[3:]), np.cross(two[:3], two[3:])
+    assert np.linalg.norm(h1 - h0) <= 1e-12 * np.linalg.norm(y0[:3]) * np.linalg.norm(y0[3:])
+
+
+@pytest.mark.parametrize("method", DRIFT_METHODS)
+def test_a_pericentre_passed_inside_a_step_is_a_collision(method: str) -> None:
+    # e = 0.9, a = 1 (q = 0.1, P = 2π) from true anomaly 150°, dt = P/2: every step ends
+    # far out (r > 0.5) on either side, and every other one passes the pericentre.
+    period = 2 * math.pi
+    y0 = kf.state_from_elements(1.0, 1.0, 0.9, 0.3, 0.2, 0.1, math.radians(150.0))
+    ends = kf.integrate(kf.Kepler(1.0), y0, period / 2, 4, method=method, save_every=1).y
+    assert np.min(np.linalg.norm(ends[:, :3], axis=-1)) > 0.5
+    inside = kf.integrate(kf.Kepler(1.0, collision_radius=0.2), y0, period / 2, 4, method=method)
+    assert inside.status == "collision"
+    outside = kf.integrate(kf.Kepler(1.0, collision_radius=0.05), y0, period / 2, 4, method=method)
+    assert outside.status == "ok"
+
+
+_SIMD_SCRIPT = """
+import hashlib, math, numpy as np, keplerfast as kf
+rng = np.random.default_rng(8)
+e = rng.uniform(0, 3.0, 70)
+y0 = np.array([kf.state_from_elements(1.0, 1 / (1 - x) if x < 1 else -1 / (x - 1), x, 0.4, 0.3, 0.2, 0.5) for x in e])
+parts = [kf.propagate_kepler(1.0, y0, np.array([0.1, -2.0, 40.0]))]
+for method in ("kepler", "wh", "wh4", "wh6"):
+    system = kf.Kepler(1.0) if method == "kepler" else kf.Kepler(1.0, c=30.0)
+    for comp in (True, False):
+        parts.append(kf.integrate(system, y0, 2 * math.pi / 10, 50, method=method, compensated=comp).final)
+print(kf.simd_level(), hashlib.sha256(b"".join(np.ascontiguousarray(p).tobytes() for p in parts)).hexdigest())
+"""
+
+
+def test_every_simd_level_gives_the_same_bits() -> None:
+    import os
+    import subprocess
+    import sys
+
+    digests = {}
+    for level in ("baseline", "avx2", "native"):
+        env = dict(os.environ, KEPLERFAST_SIMD=level)
+        out = subprocess.run([sys.executable, "-c", _SIMD_SCRIPT], env=env, capture_output=True, text=True,
+                             check=True).stdout.split()
+        digests[out[0]] = out[1]
+    assert len(set(digests.values())) == 1, digests
