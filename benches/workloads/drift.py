@@ -1,4 +1,4 @@
-"""The exact Kepler drift against REBOUND's (issue: the drift at the limit).
+"""The exact Kepler drift against REBOUND's.
 
 `drift`: 1024 orbits (quick 256), e uniform in [0, 0.7], a = 1, GM = 1, random orientation
 and phase, 2000 steps (quick 200) at dt = P/137.3, P/10 and P/2, plain sums, on each

@@ -1,13 +1,15 @@
-"""Long-horizon accuracy (issue 5): round-off growth and the eccentric-orbit workhorse.
+"""Long-horizon accuracy: round-off growth and the eccentric-orbit workhorse.
 
 `brouwer`: the relative energy error of 32 orbits (e = 0.1 … 0.5, random orientation and
-phase, a = 1, GM = 1) after N steps, N = 10^5 … 10^8 (quick: … 10^6; standalone --full:
-… 10^9), on half-decade checkpoints of one run per configuration:
+phase, a = 1, GM = 1) after N steps, N = 10^4 … 10^8 (quick: … 10^6; standalone --full:
+… 10^9; `--max-exponent` sets it), on half-decade checkpoints of one run per configuration:
   * method="kepler" (the exact Kepler flow per step: no truncation error at all, only
-    round-off) at dt = P/137;
+    round-off) at dt = P/(50 e), a step incommensurate with the period (a rational one
+    would bring every orbit back to the same phases, and its round-off with it);
   * method="kahanli8" at dt = P/500, a step at which its truncation error in the energy
     (~3e-16 RMS) is already below round-off;
-each compensated (Kahan summation in every update, the default) and plain. It prints the
+each compensated (Kahan summation in every update, the default) and plain; and REBOUND
+WHFast (the orbits as test particles of one simulation) at the kepler step. It prints the
 RMS over the orbits of (E − E0)/|E0| at each N and the exponent of a least-squares power
 law through them: Brouwer's law, a random walk, is N^0.5; a biased round-off grows like N.
 
@@ -44,9 +46,9 @@ from workloads.common import Context, fmt_e, fmt_s  # noqa: E402
 
 BROUWER_ORBITS = 32
 BROUWER_ECCENTRICITIES = (0.1, 0.5)
-#: (method, steps per period): the exact drift at an arbitrary step, and a small-step
-#: eighth-order splitting whose truncation error is below round-off.
-BROUWER_METHODS = (("kepler", 137), ("kahanli8", 500))
+#: (method, steps per period): the exact drift at an incommensurate step (50 e), and a
+#: small-step eighth-order splitting whose truncation error is below round-off.
+BROUWER_METHODS = (("kepler", 50 * math.e), ("kahanli8", 500))
 
 LOGH_E = 0.99
 LOGH_PERIODS = 1000
@@ -60,8 +62,8 @@ def brouwer_orbits() -> np.ndarray:
 
 
 def checkpoints(max_exponent: int) -> list[int]:
-    """N = 10^5, 10^5.5, …, 10^max_exponent (rounded to integers)."""
-    return [int(round(10 ** (k / 2))) for k in range(10, 2 * max_exponent + 1)]
+    """N = 10^4, 10^4.5, …, 10^max_exponent (rounded to integers)."""
+    return [int(round(10 ** (k / 2))) for k in range(8, 2 * max_exponent + 1)]
 
 
 def power_law_exponent(n: list[int], err: list[float]) -> float:
@@ -74,9 +76,28 @@ def _rms_energy_error(system: kf.Kepler, e0: np.ndarray, y: np.ndarray) -> float
     return float(np.sqrt(np.mean(de**2)))
 
 
-def brouwer(ctx: Context, full: bool = False) -> dict[str, Any]:
-    """Energy error against N for the exact Kepler drift and a small-step splitting."""
-    max_exponent = 6 if ctx.quick else (9 if full else 8)
+def _rebound_brouwer(y0: np.ndarray, dt: float, ns: list[int], e0: np.ndarray) -> dict[str, Any] | None:
+    """REBOUND WHFast, the orbits as test particles, on the same checkpoints."""
+    from peers import rebound_peer
+
+    if rebound_peer.available() is not None:
+        return None
+    sim = rebound_peer.whfast_testparticle_sim(y0, dt)
+    errors = []
+    t0 = time.perf_counter()
+    done = 0
+    for n in ns:
+        sim.steps(n - done)
+        done = n
+        errors.append(_rms_energy_error(kf.Kepler(1.0), e0, rebound_peer.testparticle_states(sim)))
+    return {"method": "REBOUND WHFast", "dt": dt, "compensated": None, "N": ns, "rms_energy_error": errors,
+            "exponent": power_law_exponent(ns, errors), "seconds": time.perf_counter() - t0}
+
+
+def brouwer(ctx: Context, full: bool = False, max_exponent: int | None = None) -> dict[str, Any]:
+    """Energy error against N for the exact Kepler drift, REBOUND WHFast and a small-step splitting."""
+    if max_exponent is None:
+        max_exponent = 6 if ctx.quick else (9 if full else 8)
     ns = checkpoints(max_exponent)
     y0 = brouwer_orbits()
     system = kf.Kepler(1.0)
@@ -99,7 +120,13 @@ def brouwer(ctx: Context, full: bool = False) -> dict[str, Any]:
                 "N": ns, "rms_energy_error": errors, "exponent": power_law_exponent(ns, errors),
                 "seconds": seconds,
             })
-    columns = ["N"] + [f"{r['method']} {'comp' if r['compensated'] else 'plain'}" for r in runs]
+    whfast = _rebound_brouwer(y0, PERIOD / BROUWER_METHODS[0][1], ns, e0)
+    if whfast is None:
+        ctx.say("  (skipped REBOUND WHFast: rebound is not installed)")
+    else:
+        runs.append(whfast)
+    label = {True: " comp", False: " plain", None: ""}
+    columns = ["N"] + [f"{r['method']}{label[r['compensated']]}" for r in runs]
     rows = [[f"{n:.1e}"] + [fmt_e(r["rms_energy_error"][i]) for r in runs] for i, n in enumerate(ns)]
     rows.append(["exponent"] + [f"{r['exponent']:.2f}" for r in runs])
     rows.append(["wall"] + [fmt_s(r["seconds"]) for r in runs])
@@ -110,6 +137,13 @@ def brouwer(ctx: Context, full: bool = False) -> dict[str, Any]:
             targets.append(ctx.target(
                 f"{r['method']} compensated: round-off follows Brouwer's law, |exponent − 0.5| ≤ 0.15",
                 value=abs(r["exponent"] - 0.5), limit=0.15, shown=f"exponent {r['exponent']:.2f}"))
+    kepler_comp = next(r for r in runs if r["method"] == "kepler" and r["compensated"])
+    kahan_comp = next(r for r in runs if r["method"] == "kahanli8" and r["compensated"])
+    targets.append(ctx.target(f"kepler compensated: exponent ≤ 0.55 from 10^4 to 10^{max_exponent} steps",
+                              value=kepler_comp["exponent"], limit=0.55, shown=f"{kepler_comp['exponent']:.2f}"))
+    prefactor = kepler_comp["rms_energy_error"][-1] / kahan_comp["rms_energy_error"][-1]
+    targets.append(ctx.target("kepler compensated: RMS error within 3× of kahanli8 compensated at P/500",
+                              value=prefactor, limit=3.0, shown=f"{prefactor:.2f}×"))
     for method, _ in BROUWER_METHODS:
         comp, plain = (next(r for r in runs if r["method"] == method and r["compensated"] is c) for c in (True, False))
         ratio = comp["rms_energy_error"][-1] / plain["rms_energy_error"][-1]
@@ -117,7 +151,7 @@ def brouwer(ctx: Context, full: bool = False) -> dict[str, Any]:
             f"{method}: compensated summation lowers the error at N = {ns[-1]:.0e} (compensated/plain < 1)",
             value=ratio, limit=1.0, shown=f"{ratio:.2g}"))
     return {"orbits": BROUWER_ORBITS, "eccentricities": list(BROUWER_ECCENTRICITIES), "threads": threads,
-            "runs": runs, "targets": targets}
+            "max_exponent": max_exponent, "runs": runs, "targets": targets}
 
 
 def logh_orbit() -> np.ndarray:
@@ -192,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     size.add_argument("--quick", action="store_true", help="N up to 10^6 (a smoke run)")
     size.add_argument("--full", action="store_true", help="N up to 10^9 (hours)")
     ap.add_argument("--only", default="brouwer,logh", help="comma-separated: brouwer, logh")
+    ap.add_argument("--max-exponent", type=int, default=None, help="brouwer: N up to 10^this")
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=None, help="write the figures to OUT/long_horizon.json")
     args = ap.parse_args(argv)
@@ -201,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in wanted:
         ctx.say(f"=== {name} ===")
         if name == "brouwer":
-            results[name] = brouwer(ctx, full=args.full)
+            results[name] = brouwer(ctx, full=args.full, max_exponent=args.max_exponent)
         elif name == "logh":
             results[name] = logh(ctx)
         else:
