@@ -3,8 +3,10 @@ names the parameter, the value and what is allowed."""
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
+import os
 from typing import Any
 
 import numpy as np
@@ -55,8 +57,8 @@ def count(name: str, value: Any, minimum: int = 0, maximum: int = MAX_COUNT) -> 
     return v
 
 
-def float_array(name: str, value: Any) -> NDArray[np.float64]:
-    """A float64 array: real numeric input is converted (as numpy users expect);
+def real_array(name: str, value: Any) -> np.ndarray:
+    """`value` as an array of real numbers, not yet converted (an ndarray is not copied);
     complex, object, string and boolean arrays are refused."""
     try:
         arr = np.asarray(value)
@@ -64,34 +66,106 @@ def float_array(name: str, value: Any) -> NDArray[np.float64]:
         raise TypeError(f"{name}: expected an array of real numbers ({exc})") from None
     if arr.dtype.kind not in "fiu":
         raise TypeError(f"{name}: expected an array of real numbers, got dtype {arr.dtype}")
-    return np.asarray(arr, dtype=np.float64)
+    return arr
 
 
-def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
-    """A finite state array `(..., dim)`, as a fresh C-contiguous float64 array."""
-    arr = float_array(name, value)
+def float_array(name: str, value: Any) -> NDArray[np.float64]:
+    """A float64 array: real numeric input is converted (as numpy users expect)."""
+    return np.asarray(real_array(name, value), dtype=np.float64)
+
+
+def state_array(name: str, value: Any, dim: int) -> np.ndarray:
+    """A non-empty real array `(..., dim)`, not yet converted, so that the memory a call
+    will hold can be counted before any copy is made."""
+    arr = real_array(name, value)
     if arr.ndim == 0 or arr.shape[-1] != dim:
         raise ValueError(
             f"{name}: expected shape (..., {dim}) (the last axis holds the state), got {arr.shape}"
         )
     if arr.size == 0:
         raise ValueError(f"{name}: the batch is empty (shape {arr.shape})")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(f"{name}: every value must be finite; found {arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
-    # No copy when the input already is aligned C-contiguous float64: nothing here
-    # writes to it (an unaligned buffer, e.g. from np.frombuffer, is copied).
-    return np.require(arr, np.float64, ["C_CONTIGUOUS", "ALIGNED"])
+    return arr
 
 
+def finite_states(name: str, arr: np.ndarray) -> NDArray[np.float64]:
+    """`state_array`'s result, finite, as a C-contiguous float64 array. No copy when the
+    input already is aligned C-contiguous float64: nothing here writes to it (an unaligned
+    buffer, e.g. from np.frombuffer, is copied)."""
+    converted = np.require(arr, np.float64, ["C_CONTIGUOUS", "ALIGNED"])
+    if not np.all(np.isfinite(converted)):
+        bad = np.argwhere(~np.isfinite(converted))[0]
+        raise ValueError(
+            f"{name}: every value must be finite; found {converted[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
+        )
+    return converted
+
+
+def states(name: str, value: Any, dim: int) -> NDArray[np.float64]:
+    """A finite state array `(..., dim)`, as a C-contiguous float64 array."""
+    return finite_states(name, state_array(name, value, dim))
+
+
+@functools.lru_cache(maxsize=1)
 def physical_memory_bytes() -> int:
     try:
-        return int(os_sysconf("SC_PHYS_PAGES") * os_sysconf("SC_PAGE_SIZE"))
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
     except (ValueError, OSError, AttributeError):
         return 8 << 30
 
 
-def os_sysconf(name: str) -> int:
-    import os
+def address_space_headroom() -> int | None:
+    """What the address-space limit (`ulimit -v`) leaves this process, or None without
+    one: past it every allocation fails, whatever the physical memory."""
+    try:
+        import resource
 
-    return int(os.sysconf(name))
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError):
+        return None
+    if soft == resource.RLIM_INFINITY:
+        return None
+    try:
+        with open("/proc/self/statm") as f:
+            used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        used = 0
+    return max(soft - used, 0)
+
+
+def cgroup_headroom() -> int | None:
+    """What the container's memory limit (cgroup v2 `memory.max`, or v1) leaves, or None
+    without one."""
+    found = _cgroup_limit()
+    if found is None:
+        return None
+    limit, usage_file = found
+    try:
+        with open(usage_file) as f:
+            usage = int(f.read().strip())
+    except (OSError, ValueError):
+        return None
+    return max(limit - usage, 0)
+
+
+@functools.lru_cache(maxsize=1)
+def _cgroup_limit() -> tuple[int, str] | None:
+    """The container's memory limit and the file of its current usage (read once: the
+    limit does not change under a running process), or None without a limit."""
+    for limit_file, usage_file in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
+        try:
+            with open(limit_file) as f:
+                text = f.read().strip()
+        except OSError:
+            continue
+        if text == "max":
+            return None
+        try:
+            limit = int(text)
+        except ValueError:
+            continue
+        # v1 reports "no limit" as a huge number, past any machine's memory.
+        return None if limit >= physical_memory_bytes() else (limit, usage_file)
+    return None

@@ -113,8 +113,13 @@ fn g_functions<const L: usize>(beta: &Lanes<L>, s: &Lanes<L>) -> [Lanes<L>; 4] {
         };
         let (c2, c3) = stumpff_series(zk);
         let u2 = u * u;
-        let (mut g0, mut g1, mut g2, mut g3) =
-            duplicate(beta[l], 1.0 - zk * c2, u * (1.0 - zk * c3), u2 * c2, u2 * u * c3);
+        let (mut g0, mut g1, mut g2, mut g3) = duplicate(
+            beta[l],
+            1.0 - zk * c2,
+            u * (1.0 - zk * c3),
+            u2 * c2,
+            u2 * u * c3,
+        );
         let (e0, e1, e2, e3) = duplicate(beta[l], g0, g1, g2, g3);
         if twice {
             (g0, g1, g2, g3) = (e0, e1, e2, e3);
@@ -188,7 +193,8 @@ pub fn kepler_flow_times<const L: usize>(
     r: &[Lanes<L>; 3],
     v: &[Lanes<L>; 3],
 ) -> LaneFlow<L> {
-    let r0: Lanes<L> = lanes(|l| (r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l]).sqrt());
+    let r0: Lanes<L> =
+        lanes(|l| (r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l]).sqrt());
     let eta: Lanes<L> = lanes(|l| r[0][l] * v[0][l] + r[1][l] * v[1][l] + r[2][l] * v[2][l]);
     let vv: Lanes<L> = lanes(|l| v[0][l] * v[0][l] + v[1][l] * v[1][l] + v[2][l] * v[2][l]);
     let beta: Lanes<L> = lanes(|l| 2.0 * gm / r0[l] - vv[l]);
@@ -401,7 +407,8 @@ fn scalar_lane<const L: usize>(
                 iterations: iterations + lane_iterations,
             };
             let r1: [f64; 3] = std::array::from_fn(|i| r0[i] + (f_minus_1 * r0[i] + g * v0[i]));
-            let v1: [f64; 3] = std::array::from_fn(|i| v0[i] + (fdot * r0[i] + gdot_minus_1 * v0[i]));
+            let v1: [f64; 3] =
+                std::array::from_fn(|i| v0[i] + (fdot * r0[i] + gdot_minus_1 * v0[i]));
             out.pericentre_r2[l] = pericentre_r2_passed(gm, r0, v0, r1, v1, h);
         }
         Err(e) => {
@@ -558,7 +565,8 @@ mod tests {
                 let flow = kepler_flow_times(gm, &h, &r, &v);
                 for l in 0..8 {
                     let (r1, v1) = end_state(&flow, &r, &v, l);
-                    let (rs, vs) = universal::propagate(gm, states[l].0, states[l].1, h[l]).unwrap();
+                    let (rs, vs) =
+                        universal::propagate(gm, states[l].0, states[l].1, h[l]).unwrap();
                     let tol = if (e - 1.0).abs() < 1e-3 { 1e-9 } else { 1e-11 };
                     assert!(
                         rel(r1, rs) < tol && rel(v1, vs) < tol,
@@ -593,8 +601,20 @@ mod tests {
             let (r, v) = block::<8>(&states);
             let wide = kepler_flow(1.0, h, &r, &v);
             assert_eq!(
-                [alone.f_minus_1[0], alone.g[0], alone.fdot[0], alone.gdot_minus_1[0]].map(f64::to_bits),
-                [wide.f_minus_1[0], wide.g[0], wide.fdot[0], wide.gdot_minus_1[0]].map(f64::to_bits)
+                [
+                    alone.f_minus_1[0],
+                    alone.g[0],
+                    alone.fdot[0],
+                    alone.gdot_minus_1[0]
+                ]
+                .map(f64::to_bits),
+                [
+                    wide.f_minus_1[0],
+                    wide.g[0],
+                    wide.fdot[0],
+                    wide.gdot_minus_1[0]
+                ]
+                .map(f64::to_bits)
             );
         }
     }
@@ -615,7 +635,10 @@ mod tests {
             assert_eq!(back.f_minus_1[0].to_bits(), fwd.f_minus_1[0].to_bits());
             assert_eq!(back.g[0].to_bits(), (-fwd.g[0]).to_bits());
             assert_eq!(back.fdot[0].to_bits(), (-fwd.fdot[0]).to_bits());
-            assert_eq!(back.gdot_minus_1[0].to_bits(), fwd.gdot_minus_1[0].to_bits());
+            assert_eq!(
+                back.gdot_minus_1[0].to_bits(),
+                fwd.gdot_minus_1[0].to_bits()
+            );
         }
     }
 
