@@ -96,6 +96,8 @@
 
 use std::f64::consts::{PI, TAU};
 
+use nalgebra::Vector3;
+
 /// Lagrange coefficients of the Kepler flow over time t, written so that the
 /// increments are accurate (f-1 and gdot-1 are computed directly, never as f - 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -142,56 +144,29 @@ const Z_SERIES: f64 = 2.5;
 const MT_SMALL: f64 = 0.04;
 
 #[inline]
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline]
-fn scale3(k: f64, a: [f64; 3]) -> [f64; 3] {
-    [k * a[0], k * a[1], k * a[2]]
-}
-
-#[inline]
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-#[inline]
 fn all_finite(a: [f64; 3]) -> bool {
     a[0].is_finite() && a[1].is_finite() && a[2].is_finite()
 }
 
-/// Euclidean norm; rescales when the plain sum of squares would under- or
-/// overflow.
+/// Euclidean norm; rescales when the plain sum of squares would under- or overflow.
 #[inline]
-fn norm3(a: [f64; 3]) -> f64 {
-    let s = dot(a, a);
+fn scaled_norm(a: &Vector3<f64>) -> f64 {
+    let s = a.norm_squared();
     if s > 1e-290 && s < 1e290 {
         return s.sqrt();
     }
-    norm3_scaled(a)
-}
-
-#[cold]
-#[inline(never)]
-fn norm3_scaled(a: [f64; 3]) -> f64 {
-    let m = a[0].abs().max(a[1].abs()).max(a[2].abs());
+    let m = a.amax();
     if m == 0.0 || !m.is_finite() {
         return m;
     }
-    let b = [a[0] / m, a[1] / m, a[2] / m];
-    m * dot(b, b).sqrt()
+    m * a.unscale(m).norm()
 }
 
 /// `c2(z) = (1 - cos sqrt z) / z` and `c3(z) = (sqrt z - sin sqrt z) / z^(3/2)`
 /// by their Taylor series (Estrin's scheme, 12 terms); accurate to an ulp or
 /// two for `|z| <= 2.5`.
-#[inline]
-fn stumpff_c2_c3_series(z: f64) -> (f64, f64) {
+#[inline(always)]
+pub(crate) fn stumpff_c2_c3_series(z: f64) -> (f64, f64) {
     // 1/(2k+2)! and 1/(2k+3)!, k = 0..11
     const C2: [f64; 12] = [
         1.0 / 2.0,
@@ -265,8 +240,8 @@ fn g_functions(beta: f64, sb: f64, ib: f64, s: f64) -> [f64; 4] {
 /// (`G_k' = G_{k-1}`, `G_0' = -beta G_1`); remainder `O(d^5)`.  Written with
 /// `q = beta d^2` so that no power of `d` beyond the natural size of `G_k`
 /// is formed.
-#[inline]
-fn g_shift(g: [f64; 4], beta: f64, d: f64) -> [f64; 4] {
+#[inline(always)]
+pub(crate) fn g_shift(g: [f64; 4], beta: f64, d: f64) -> [f64; 4] {
     let q = beta * d * d;
     let q6 = 1.0 - q * (1.0 / 6.0);
     let q12 = 1.0 - q * (1.0 / 12.0);
@@ -464,6 +439,23 @@ fn starter(o: &Orbit, mt: f64, tau: f64) -> f64 {
     }
 }
 
+/// `starter` for an orbit given in the solver's units (`tau > 0`), for the lane solver's
+/// cold lanes.
+pub(crate) fn cold_starter(eta: f64, zeta: f64, beta: f64, tau: f64) -> f64 {
+    let sb = beta.abs().sqrt();
+    let ib = if beta != 0.0 { 1.0 / beta.abs() } else { 0.0 };
+    let orbit = Orbit {
+        eta,
+        zeta,
+        beta,
+        sb,
+        ib,
+        hyp_a: 0.0,
+        hyp_b: 0.0,
+    };
+    starter(&orbit, beta.abs() * sb * tau, tau)
+}
+
 /// Upper bound on the root for `beta <= 0`: there `d2r/ds2 = 1 - beta r >= 1`,
 /// so `t >= s + eta s^2/2 + s^3/6`; and `r >= 1` when `eta >= 0`.
 #[cold]
@@ -623,7 +615,8 @@ pub(crate) fn lagrange_with_iterations(
     if !(gm > 0.0) {
         return Err(SolverError::Singular);
     }
-    let r0n = norm3(r0);
+    let (r0v, v0v) = (Vector3::from(r0), Vector3::from(v0));
+    let r0n = scaled_norm(&r0v);
     if r0n == 0.0 {
         return Err(SolverError::Singular);
     }
@@ -636,13 +629,13 @@ pub(crate) fn lagrange_with_iterations(
     let ir0 = 1.0 / r0n;
     let ivc = (r0n * igm).sqrt(); // 1/vc
     let vc = (gm * ir0).sqrt();
-    let mut vv = dot(v0, v0) * (r0n * igm); // |v0|^2 / vc^2
-    let mut eta = dot(r0, v0) * ir0 * ivc; // r0.v0 / (|r0| vc)
+    let mut vv = v0v.norm_squared() * (r0n * igm); // |v0|^2 / vc^2
+    let mut eta = r0v.dot(&v0v) * ir0 * ivc; // r0.v0 / (|r0| vc)
     if !(vv.is_finite() && eta.is_finite()) {
         // |v0|^2 or r0.v0 overflowed: scale before squaring
-        let vs = scale3(ivc, v0);
-        vv = dot(vs, vs);
-        eta = dot(scale3(ir0, r0), vs);
+        let vs = v0v * ivc;
+        vv = vs.norm_squared();
+        eta = (r0v * ir0).dot(&vs);
     }
     let beta = 2.0 - vv;
     let zeta = vv - 1.0; // = 1 - beta
@@ -697,8 +690,8 @@ pub(crate) fn lagrange_with_iterations(
     }
     let (mut hyp_a, mut hyp_b) = (0.0, 0.0);
     if beta < 0.0 {
-        let h = cross(scale3(ir0, r0), scale3(ivc, v0)); // solver units
-        let e2 = 1.0 - beta * dot(h, h); // 1 + |beta| h^2
+        let h = (r0v * ir0).cross(&(v0v * ivc)); // solver units
+        let e2 = 1.0 - beta * h.norm_squared(); // 1 + |beta| h^2
         let es = eta_s * sb;
         if es < 0.0 {
             hyp_b = zeta - es;
@@ -801,23 +794,32 @@ mod tests {
         }
     }
 
+    fn v(a: [f64; 3]) -> Vector3<f64> {
+        Vector3::from(a)
+    }
+    fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+        v(a).dot(&v(b))
+    }
+    fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        v(a).cross(&v(b)).into()
+    }
     fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-        [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+        (v(a) + v(b)).into()
     }
     fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+        (v(a) - v(b)).into()
     }
     fn scale(k: f64, a: [f64; 3]) -> [f64; 3] {
-        [k * a[0], k * a[1], k * a[2]]
+        (v(a) * k).into()
     }
     fn neg(a: [f64; 3]) -> [f64; 3] {
-        scale(-1.0, a)
+        (-v(a)).into()
     }
     fn norm(a: [f64; 3]) -> f64 {
-        dot(a, a).sqrt()
+        v(a).norm()
     }
     fn rel(a: [f64; 3], b: [f64; 3]) -> f64 {
-        norm(sub(a, b)) / norm(b)
+        (v(a) - v(b)).norm() / v(b).norm()
     }
 
     /// Orthonormal perifocal basis (P, Q) of a random orientation.
