@@ -29,9 +29,12 @@ changes what the run keeps or holds, its share of `RunPlan.footprint` and of
 - `events=` (event functions, terminal or not): a field holding the checked event
   specifications; the engine records crossings, so the footprint gains their per-orbit
   storage, and a checkpoint records the events found so far.
-- `out=` (a Zarr store): a field with the store's path; the output then lives on disk,
-  so `footprint` counts one chunk of rows instead of all of them, and a checkpoint
-  records the rows committed to the store.
+
+`out=` (a Zarr store) plugs in beside the plan rather than inside it: `integrate` hands
+the checked `Setup`, `RunPlan` and states to `keplerfast.store`, whose footprint is
+`engine_footprint` plus one window of rows (the output lives on disk) and whose driver
+is this schedule's `calls` run through `simulation._drive`; its checkpoints store
+`record()` and the rows committed.
 """
 
 from __future__ import annotations
