@@ -313,7 +313,9 @@ class RunPlan:
         per_orbit = n * (1 + _FLOAT + (2 * _FLOAT if s.monitor else 0))  # status, stop step, monitor
         working = state + per_orbit
         if self.checkpoint is not None:
-            working += n * engine_bytes_per_state(s) + 2 * n * s.system.dim * _FLOAT
+            # The core builds a snapshot and then hands numpy a copy: twice its size at
+            # the peak; and the states read back, twice (engine order, then public).
+            working += 2 * n * engine_bytes_per_state(s) + 2 * n * s.system.dim * _FLOAT
         parts["working copies"] = working
         return Footprint(parts)
 
