@@ -731,4 +731,71 @@ mod tests {
             assert!(median <= median_max, "P/{per}: median {median}");
         }
     }
+
+    #[test]
+    fn iteration_counts_for_arbitrary_times_per_regime() {
+        // One time per state (as propagate_kepler): counts, and the share of lanes the
+        // lane form hands to the scalar solver (shown with -- --nocapture).
+        let mut rng = Rng(21);
+        let regimes: [(&str, f64, f64, f64); 6] = [
+            ("ellipse e < 0.7, |t| <= P/2", 0.0, 0.7, 0.5),
+            ("ellipse e in [0.9, 0.999], |t| <= P/2", 0.9, 0.999, 0.5),
+            ("ellipse e < 0.7, |t| <= 100 P", 0.0, 0.7, 100.0),
+            (
+                "near-parabolic |e - 1| <= 1e-6",
+                1.0 - 1e-6,
+                1.0 + 1e-6,
+                0.0,
+            ),
+            ("hyperbola e in [1.1, 5]", 1.1, 5.0, 0.0),
+            ("radial (h = 0)", 0.0, 0.0, 0.0),
+        ];
+        for (name, e_lo, e_hi, periods) in regimes {
+            let mut counts = Vec::new();
+            let mut scalar = 0;
+            for _ in 0..250 {
+                let (states, h): (Vec<_>, Vec<f64>) = (0..8)
+                    .map(|_| {
+                        let e = rng.range(e_lo, e_hi);
+                        if name.starts_with("radial") {
+                            // falling in or flying out along a line, bound or not
+                            let (r, v) = (rng.range(0.5, 2.0), rng.range(-1.5, 1.5));
+                            return (([r, 0.0, 0.0], [v, 0.0, 0.0]), rng.range(-0.3, 0.3));
+                        }
+                        // a = 1 (P = 2π) for ellipses, q = 1 otherwise
+                        let nu = anomaly(&mut rng, e);
+                        let q = if periods > 0.0 { 1.0 - e } else { 1.0 };
+                        let st = state(&mut rng, 1.0, q, e, nu);
+                        let t = if periods > 0.0 {
+                            TAU * rng.range(-periods, periods)
+                        } else {
+                            rng.range(-20.0, 20.0)
+                        };
+                        (st, t)
+                    })
+                    .unzip();
+                let (r, v) = block::<8>(&states);
+                let h: Lanes<8> = std::array::from_fn(|l| h[l]);
+                let flow = kepler_flow_times(1.0, &h, &r, &v);
+                for l in 0..8 {
+                    match flow.status[l] {
+                        LaneStatus::Lanes { iterations } => counts.push(iterations),
+                        LaneStatus::Scalar { iterations } => {
+                            counts.push(iterations);
+                            scalar += 1
+                        }
+                        LaneStatus::Failed(e) => assert_eq!(e, SolverError::Singular, "{name}"),
+                    }
+                }
+            }
+            counts.sort_unstable();
+            let (median, p99) = (counts[counts.len() / 2], counts[counts.len() * 99 / 100]);
+            eprintln!(
+                "{name}: median {median}, p99 {p99}, max {}, scalar solver {:.1} %",
+                counts[counts.len() - 1],
+                100.0 * scalar as f64 / counts.len() as f64
+            );
+            assert!(p99 <= MAX_ITER + 8, "{name}");
+        }
+    }
 }
