@@ -186,6 +186,17 @@ _RUN_FLAGS = {"dt": "--dt", "steps": "--steps", "save_every": "--save-every", "m
               "out": "-o"}
 
 
+_DOMAIN_WORDS = {"positive": "finite and > 0", "non_negative": "finite and >= 0", "finite": "any finite value"}
+
+
+def _domains(cls: type[System]) -> dict[str, str]:
+    """Each parameter's allowed values in words, from the core's table of systems."""
+    from . import _core
+
+    table = _core.system_table().get(cls.name, {})
+    return {p["name"]: _DOMAIN_WORDS.get(p["domain"], p["domain"]) for p in table.get("params", [])}
+
+
 def _layout(cls: type[System]) -> str:
     return ",".join(view(cls).state)
 
@@ -247,9 +258,12 @@ def _add_run(sub: Any, run_system: str | None) -> None:
             params.add_argument(_flag(field), dest=f"param_{field}", type=float, metavar="X", help="of " + ", ".join(names))
     else:
         params = p.add_argument_group(f"parameters of {run_system}")
+        domains = _domains(cls)
         for f in _init_fields(cls):
             default = "required" if _required(f) else f"default {'none' if f.default is None else f.default}"
-            params.add_argument(_flag(f.name), dest=f"param_{f.name}", type=float, metavar="X", help=default)
+            allowed = domains.get(f.name)
+            params.add_argument(_flag(f.name), dest=f"param_{f.name}", type=float, metavar="X",
+                                help=default + (f"; {allowed}" if allowed else ""))
     initial = p.add_argument_group("initial conditions (one of)").add_mutually_exclusive_group()
     state_help = ("one state: " + (f"{cls.dim} values {_layout(cls)}" if cls is not None
                                     else "the system's state vector (x,y,z,vx,vy,vz for kepler)"))
