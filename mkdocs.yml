@@ -49,7 +49,7 @@ plugins:
 
 validation:
   nav:
-    omitted_files: warn
+    omitted_files: info   # a page joins the nav in its own commit; until then it is built, not listed
     not_found: warn
   links:
     not_found: warn
