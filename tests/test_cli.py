@@ -495,3 +495,45 @@ def test_ctrl_c_writes_the_run_so_far_and_exits_130(tmp_path: Path) -> None:
     assert meta["interrupted"] is True and traj.interrupted
     assert 0 < traj.steps < 200_000_000 and traj.t[-1] == traj.steps * 1e-3
     assert np.array_equal(traj.y[-1], traj.final)
+
+
+# --- any command line: an answer or one line, never a traceback ----------------------------
+
+VOCABULARY = [
+    "run", "plot", "demo", "kepler", "two-body", "simple-pendulum", "spherical-pendulum", "radial-kepler",
+    "--state", "--elements", "--input", "--dt", "--steps", "--save-every", "--method", "--gm", "--m1", "--m2",
+    "--length", "--g", "--c", "--threads", "--monitor", "--kind", "--orbit", "--checkpoint", "--checkpoint-every",
+    "--resume", "-o", "--e", "--methods", "1", "0", "-1", "1e-2", "-1e-3", "nan", "inf", "1,0", "-1,0",
+    "1,0,0,0,1,0", "1,0,0,0,1", "x", "", "7", "1e30", "leapfrog", "euler", "orbit", "energy", "phase",
+    "potential", "out.npz", "out.zarr", "out.png", "states.npy", "flags.npy", "run.npz", "missing.npz", "run.ckpt",
+]
+
+
+@given(st.lists(st.sampled_from(VOCABULARY), min_size=1, max_size=12))
+def test_any_command_line_is_answered_or_refused_in_one_line(tokens: list[str]) -> None:
+    import contextlib
+    import io
+    import os
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        np.save(Path(tmp) / "states.npy", np.array([[1.0, 0, 0, 0, 1.0, 0]]))
+        np.save(Path(tmp) / "flags.npy", np.ones((2, 6), dtype=bool))
+        np.savez(Path(tmp) / "run.npz", y=np.zeros(3))
+        (Path(tmp) / "run.ckpt").write_bytes(b"not a checkpoint")
+        err, out = io.StringIO(), io.StringIO()
+        cwd = os.getcwd()
+        os.chdir(tmp)
+        try:
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+                try:
+                    code = cli.main(tokens)
+                except SystemExit as exc:  # --help and --version exit through argparse
+                    code = int(exc.code or 0)
+        finally:
+            os.chdir(cwd)
+    lines = err.getvalue().strip().splitlines()
+    assert code in (0, 2), (tokens, code, err.getvalue())
+    if code == 2:
+        assert len(lines) == 1 and lines[0].startswith("keplerfast: error: "), (tokens, err.getvalue())
+    assert "Traceback" not in err.getvalue()
