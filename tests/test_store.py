@@ -224,3 +224,23 @@ def test_open_refuses_what_is_not_a_finished_store(tmp_path: Path) -> None:
     zarr.open_group(store=str(future), mode="r+").attrs["format_version"] = 99
     with pytest.raises(store.StoreError, match="version 99"):
         kf.open(future)
+
+
+def test_two_runs_never_write_one_store(tmp_path: Path) -> None:
+    path = tmp_path / "run.zarr"
+    code = (
+        "import sys, numpy as np, keplerfast as kf\n"
+        f"kf.integrate(kf.Kepler(), np.array({Y.tolist()}), 1e-4, 50_000_000, save_every=1_000_000, out=sys.argv[1])\n"
+    )
+    first = subprocess.Popen([sys.executable, "-c", code, str(path)])
+    try:
+        deadline = time.monotonic() + 120
+        while not (path / "zarr.json").exists():
+            assert first.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        with pytest.raises(store.StoreError, match="being written by another run"):
+            kf.integrate(kf.Kepler(), Y, 0.01, 10, out=path)
+        assert (path / "zarr.json").exists()   # the first run's store is untouched
+    finally:
+        first.kill()
+        first.wait(timeout=60)

@@ -73,6 +73,16 @@ def _path(value: Any, name: str = "out") -> Path:
     return Path(value)
 
 
+def _lock(path: Path) -> "PathLock":
+    """The exclusive right to write the store at `path` (the lock file beside it)."""
+    from .checkpoint import CheckpointBusyError, PathLock
+
+    try:
+        return PathLock(path)
+    except CheckpointBusyError:
+        raise StoreError(f"out: {path} is being written by another run; give each run its own store") from None
+
+
 def _attrs_of(path: Path) -> dict[str, Any] | None:
     """The group attributes of a keplerfast store at `path`, None when it is none."""
     if not (path / "zarr.json").is_file():
@@ -88,6 +98,12 @@ def check_target(value: Any) -> Path:
     """The store path `out` after checking, before any work, that a run may write it: its
     directory exists and is writable, and it is absent or a keplerfast store (which the
     run replaces); anything else is refused and left untouched."""
+    path = _check_directory(value)
+    _check_existing(path)
+    return path
+
+
+def _check_directory(value: Any) -> Path:
     path = _path(value)
     _zarr()
     parent = path.absolute().parent
@@ -98,12 +114,15 @@ def check_target(value: Any) -> Path:
         os.rmdir(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".probe", dir=parent))
     except OSError as exc:
         raise StoreError(f"out: {path}: the directory {parent} cannot be written ({exc.strerror})") from None
+    return path
+
+
+def _check_existing(path: Path) -> None:
     if path.exists() or path.is_symlink():
         if not path.is_dir() or _attrs_of(path) is None:
             raise StoreError(f"out: {path} exists and is not a keplerfast store; nothing was written (remove it or choose another path)")
         if not os.access(path, os.W_OK | os.X_OK):
             raise StoreError(f"out: {path}: the store cannot be written")
-    return path
 
 
 # --- layout --------------------------------------------------------------------------------
@@ -241,14 +260,18 @@ def integrate(s: Setup, plan: RunPlan, raw: np.ndarray, out: Any) -> "Trajectory
     writing their saved states into a new store at `out`."""
     from .simulation import Simulation
 
-    path = check_target(out)
+    path = _check_directory(out)
     batch = raw.shape[:-1]
     layout = Layout.of(s, batch, plan.schedule.rows)
     check_memory(s, raw, layout, plan)
-    sim = Simulation.__new__(Simulation)
-    sim._start(s, raw)
-    checkpoint = None if plan.checkpoint is None else StoreCheckpoint(plan)
+    # Locked before the path is judged, so a live run's store is never taken for foreign.
+    writing = _lock(path)
+    checkpoint = None
     try:
+        _check_existing(path)
+        sim = Simulation.__new__(Simulation)
+        sim._start(s, raw)
+        checkpoint = None if plan.checkpoint is None else StoreCheckpoint(plan)
         root, run_id = _create(path, s, plan, layout)
         writer = Writer(root, layout)
         committed = 0
@@ -263,6 +286,7 @@ def integrate(s: Setup, plan: RunPlan, raw: np.ndarray, out: Any) -> "Trajectory
     finally:
         if checkpoint is not None:
             checkpoint.close()
+        writing.release()
 
 
 def check_memory(s: Setup, states: np.ndarray, layout: Layout, plan: RunPlan) -> None:
@@ -469,6 +493,18 @@ def resume(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray], s:
                          "nothing was written")
     if not os.access(path, os.W_OK | os.X_OK):
         raise StoreError(f"{source}: its store {path} cannot be written")
+    writing = _lock(path)
+    try:
+        return _resume(source, meta, arrays, s, states, plan, lock, record, attrs, path)
+    finally:
+        writing.release()
+
+
+def _resume(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray], s: Setup, states: np.ndarray,
+            plan: RunPlan, lock: "PathLock", record: dict[str, Any], attrs: dict[str, Any], path: Path) -> "Trajectory":
+    from .checkpoint import _rebuild
+
+    zarr = _zarr()
     committed = int(record["rows_committed"])
     root = zarr.open_group(store=str(path), mode="r+")
     layout = Layout.of(s, states.shape[:-1], plan.schedule.rows)
