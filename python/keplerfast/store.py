@@ -19,8 +19,8 @@ compensated, monitor, batch shape), name it by a random `run_id`, and say how ma
 are committed and whether it is `complete`. A run writes one window of `chunk_rows` rows
 (all orbits) at a time, so it holds the engine and one window, whatever the output's
 size. With `checkpoint=`, each checkpoint holds the engine state and the rows committed
-so far (at chunk boundaries, so no later write touches a committed chunk), never the
-states themselves; `kf.resume(checkpoint)` reopens the store, writes from the committed
+so far (at chunk boundaries, so no later write touches a committed chunk; zarr's local
+store also replaces each chunk file atomically), never the states themselves; `kf.resume(checkpoint)` reopens the store, writes from the committed
 row on, and finishes it bit for bit as an uninterrupted run would have. Arrays read
 back with `zarr.open_group(path)["y"]` or `dask.array.from_zarr(path, component="y")`.
 """
