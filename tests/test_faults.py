@@ -45,8 +45,10 @@ def _hostiles() -> list[Hostile]:
             Hostile("plunge-rc", kf.Kepler(collision_radius=0.1), (1, 0, 0, 0, 0, 0), 1e-3, 1500, "collision", k),
             Hostile("plunge-rc-oblique", kf.Kepler(collision_radius=0.05), (0.6, 0.0, 0.8, 0, 0, 0), 1e-3,
                     1500, "collision", k),
-            # Runs off to infinity: x overflows after ~179 steps, then the force is NaN.
-            Hostile("overflow", kf.Kepler(), (1e306, 0, 0, 1e306, 0, 0), 1.0, 400, "non-finite", k),
+            # Runs off to infinity: x overflows after ~3560 steps, then the force is NaN. (A
+            # step the company resolves: at dt = 1 their bound orbits turn unbound, which
+            # stops them too, as "energy-jump".)
+            Hostile("overflow", kf.Kepler(), (1e306, 0, 0, 1e306, 0, 0), 0.05, 8000, "non-finite", k),
             # r³ underflows to zero: the force is -inf at once, then NaN.
             Hostile("force-overflow", kf.Kepler(), (1e-150, 0, 0, 0, 0, 0), 1e-3, 200, "non-finite", k),
         ]
@@ -75,7 +77,7 @@ def _hostiles() -> list[Hostile]:
         out += [
             Hostile("head-on", kf.TwoBody(1.0, 0.5, collision_radius=0.1), (1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0),
                     1e-3, 1500, "collision", k),
-            Hostile("overflow", kf.TwoBody(1.0, 0.5), (1e306, 0, 0, 0, 0, 0, 1e306, 0, 0, 0, 0, 0), 1.0, 400,
+            Hostile("overflow", kf.TwoBody(1.0, 0.5), (1e306, 0, 0, 0, 0, 0, 1e306, 0, 0, 0, 0, 0), 0.05, 8000,
                     "non-finite", k),
         ]
     return out

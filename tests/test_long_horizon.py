@@ -305,9 +305,11 @@ def test_batch_equals_solo_bit_for_bit(method: str) -> None:
     dt = 0.02
     batch = kf.integrate(system, y0, dt, 300, method=method, save_every=37, monitor=True, threads=2)
     one_thread = kf.integrate(system, y0, dt, 300, method=method, save_every=37, monitor=True, threads=1)
-    assert np.array_equal(batch.y, one_thread.y) and np.array_equal(batch.t, one_thread.t)
+    # Some of these orbits are captured by the relativistic term (c = 10, e near 0.95)
+    # and stop: their later rows are NaN, in the batch as alone.
+    assert np.array_equal(batch.y, one_thread.y, equal_nan=True) and np.array_equal(batch.t, one_thread.t)
     for i in (0, 1, LANES // 2, LANES - 1, LANES, LANES + 2):
         solo = kf.integrate(system, y0[i], dt, 300, method=method, save_every=37, monitor=True)
-        assert np.array_equal(batch.y[i], solo.y), i
+        assert np.array_equal(batch.y[i], solo.y, equal_nan=True), i
         assert np.array_equal(batch.t[i] if method in TIME_TRANSFORMED else batch.t, solo.t), i
         assert batch.max_energy_error[i] == solo.max_energy_error, i

@@ -2,6 +2,7 @@
 //! exact replay, and saving. Everything `integrate`, `Simulation`, batches and the
 //! benchmarks run ends up here.
 
+use super::energy::{step_jumped, EnergyWatch};
 use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
@@ -165,10 +166,12 @@ fn lane_fault<S: SplitHamiltonian<N>, const N: usize>(
     end: &[f64; N],
     closest: f64,
 ) -> Option<Fault> {
-    sys.fault(end, closest).or_else(|| {
-        sys.passed_through_singularity(start, end)
-            .then_some(Fault::Collision)
-    })
+    sys.fault(end, closest)
+        .or_else(|| {
+            sys.passed_through_singularity(start, end)
+                .then_some(Fault::Collision)
+        })
+        .or_else(|| step_jumped(sys, start, end).then_some(Fault::EnergyJump))
 }
 
 /// Replays one lane of a chunk step by step from its start and returns where it stops.
@@ -241,6 +244,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
     mut target: SaveTarget<'_>,
 ) {
     let mut rate = initial_rate(sys, stepper, &mut bs.block);
+    let mut energy = EnergyWatch::new(sys, &bs.block);
     let mut done = 0u64;
     let mut saved = 0usize;
     while done < steps {
@@ -261,12 +265,14 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
             chunk,
         );
         let mut parked = false;
+        let energy_end = EnergyWatch::new(sys, &bs.block);
         for lane in 0..bs.lanes {
             if bs.running(lane)
                 && (sys
                     .fault(&bs.block.lane(lane), bs.block.closest[lane])
                     .is_some()
-                    || sys.on_collision_course(&start.block.lane(lane)))
+                    || sys.on_collision_course(&start.block.lane(lane))
+                    || energy.suspect(&energy_end, lane))
             {
                 let stop = replay_lane::<S, U, N, L>(
                     sys,
@@ -283,9 +289,11 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                 }
             }
         }
+        energy = energy_end;
         if parked {
             // The rate is a pure function of the coordinates: the other lanes' bits stay.
             rate = initial_rate(sys, stepper, &mut bs.block);
+            energy = EnergyWatch::new(sys, &bs.block);
         }
         done += chunk;
         if save_every > 0 && done % save_every == 0 {

@@ -6,9 +6,10 @@
 //! The jobs, by file: this one is the interface (`Engine`, `Advance`, `build`);
 //! `validate` checks inputs before work starts; `batch` dispatches blocks to threads and
 //! collects their results; `snapshot` is the checkpoint format; `kernel` is the inner
-//! loop over one block.
+//! loop over one block, `energy` its energy-jump check.
 
 mod batch;
+mod energy;
 pub mod kernel;
 pub mod pool;
 mod simd;

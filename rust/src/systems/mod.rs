@@ -44,6 +44,10 @@ fault_table! {
     Collision => "collision",
     /// A state variable became NaN or infinite (overflow).
     NonFinite => "non-finite",
+    /// One step changed the energy by more than a quarter of the energy budget of its
+    /// better resolved end (`SplitHamiltonian::energy_budget`): an unresolved passage
+    /// near the centre, whose result is nonsense however regular it looks.
+    EnergyJump => "energy-jump",
 }
 
 impl Fault {
@@ -120,6 +124,19 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
 
     /// The conserved energy, per lane.
     fn energy<const L: usize>(&self, s: &[Lanes<L>; N]) -> Lanes<L>;
+
+    /// The energy budget of each lane's state, Σ|terms of the energy| (|T| + |V| for
+    /// Kepler): a step whose energy changes by more than a quarter of the budget at both
+    /// its ends stops as `Fault::EnergyJump` (see `engine::energy`). Only a singular centre lets a step do that at any
+    /// step size (with bounded forces a step changes the energy by what the method
+    /// makes of that step), so only systems with a centre have a budget.
+    fn energy_budget<const L: usize>(&self, _s: &[Lanes<L>; N]) -> Lanes<L> {
+        [f64::INFINITY; L]
+    }
+
+    /// Whether the system has a singular centre an orbit can fall into (where
+    /// `energy_budget` is finite).
+    const HAS_CENTRE: bool = false;
     /// The conserved angular momentum vector (zero where the system has none; a
     /// conserved scalar component sits in z).
     fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; N]) -> [Lanes<L>; 3];

@@ -47,7 +47,7 @@ pub const REGISTRATION: Registration = Registration {
     ],
     dim: <RadialKepler as SplitHamiltonian<4>>::PUBLIC_DIM,
     conserved: &["energy", "angular_momentum"],
-    centre: true,
+    centre: <RadialKepler as SplitHamiltonian<4>>::HAS_CENTRE,
     configure: |v| Box::new(KickDrift(RadialKepler::new(v.get(0), v.optional(1)))),
 };
 
@@ -105,6 +105,18 @@ impl SplitHamiltonian<4> for RadialKepler {
                 + inv_r * (0.5 * h2 * inv_r - self.gm - self.gm * h2 * self.inv_c2 * inv_r * inv_r)
         })
     }
+
+    #[inline(always)]
+    fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 4]) -> Lanes<L> {
+        std::array::from_fn(|l| {
+            let (r_dot, h2) = (s[2][l], s[3][l] * s[3][l]);
+            let inv_r = (1.0 / s[0][l]).abs();
+            0.5 * r_dot * r_dot
+                + inv_r * (0.5 * h2 * inv_r + self.gm + self.gm * h2 * self.inv_c2 * inv_r * inv_r)
+        })
+    }
+
+    const HAS_CENTRE: bool = true;
 
     #[inline(always)]
     fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 4]) -> [Lanes<L>; 3] {

@@ -28,7 +28,7 @@ pub const REGISTRATION: Registration = Registration {
     ],
     dim: <SimplePendulum as SplitHamiltonian<2>>::PUBLIC_DIM,
     conserved: &["energy"],
-    centre: false,
+    centre: <SimplePendulum as SplitHamiltonian<2>>::HAS_CENTRE,
     configure: |v| Box::new(KickDrift(SimplePendulum::new(v.get(0), v.get(1), v.get(2)))),
 };
 

@@ -65,7 +65,7 @@ pub const REGISTRATION: Registration = Registration {
     ],
     dim: <SphericalPendulum as SplitHamiltonian<7>>::PUBLIC_DIM,
     conserved: &["energy", "p_phi"],
-    centre: false,
+    centre: <SphericalPendulum as SplitHamiltonian<7>>::HAS_CENTRE,
     configure: |v| {
         Box::new(KickDrift(SphericalPendulum::new(
             v.get(0),

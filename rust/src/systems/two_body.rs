@@ -6,7 +6,7 @@
 
 use nalgebra::Vector3;
 
-use super::kepler::{cross, radial, reversed, vec3};
+use super::kepler::{cross, radial, radial_pericentre_passed, vec3};
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 use crate::registry::{Domain, KickDrift, Param, Registration};
@@ -49,7 +49,7 @@ pub const REGISTRATION: Registration = Registration {
     ],
     dim: <TwoBody as SplitHamiltonian<12>>::PUBLIC_DIM,
     conserved: &["energy", "momentum", "angular_momentum"],
-    centre: true,
+    centre: <TwoBody as SplitHamiltonian<12>>::HAS_CENTRE,
     configure: |v| {
         Box::new(KickDrift(TwoBody {
             m1: v.get(0),
@@ -126,6 +126,20 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     /// The total angular momentum m1 r1 × v1 + m2 r2 × v2.
+    /// The budget of the relative motion, ½ μ |v1 − v2|² + G m1 m2/r: the kicks are equal
+    /// and opposite, so the centre of mass's energy never changes.
+    #[inline(always)]
+    fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 12]) -> Lanes<L> {
+        let mu = self.m1 * self.m2 / (self.m1 + self.m2);
+        std::array::from_fn(|l| {
+            let dv: [f64; 3] = std::array::from_fn(|i| s[6 + i][l] - s[9 + i][l]);
+            let v2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2];
+            0.5 * mu * v2 + self.g * self.m1 * self.m2 / separation2(s, l)[3].sqrt()
+        })
+    }
+
+    const HAS_CENTRE: bool = true;
+
     #[inline(always)]
     fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 12]) -> [Lanes<L>; 3] {
         let (l1, l2) = (cross(s, 0, 6), cross(s, 3, 9));
@@ -133,7 +147,12 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     fn passed_through_singularity(&self, start: &[f64; 12], end: &[f64; 12]) -> bool {
-        self.on_collision_course(start) && reversed(&relative(start, 0), &relative(end, 0))
+        radial_pericentre_passed(
+            &relative(start, 0),
+            &relative(start, 6),
+            &relative(end, 0),
+            &relative(end, 6),
+        )
     }
 
     fn on_collision_course(&self, s: &[f64; 12]) -> bool {

@@ -36,7 +36,10 @@
 //! The energy monitored is the physical one, ½|v|² − U (formula for formula that of
 //! `Kepler`, or of `KeplerRelativistic` with c).
 
-use super::{cross, lane_r2, lane_v2, relativistic_energy, vec3, KeplerLogH};
+use super::{
+    cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, relativistic_budget,
+    relativistic_energy, vec3, KeplerLogH,
+};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 use crate::systems::{separation_fault, Fault, SplitHamiltonian};
 
@@ -135,8 +138,26 @@ impl SplitHamiltonian<9> for KeplerLogH {
     }
 
     #[inline(always)]
+    fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 9]) -> Lanes<L> {
+        let inv_c2 = self.inv_c2();
+        std::array::from_fn(|l| {
+            relativistic_budget(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
+        })
+    }
+
+    const HAS_CENTRE: bool = true;
+
+    #[inline(always)]
     fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 9]) -> [Lanes<L>; 3] {
         cross(s, 0, 3)
+    }
+
+    fn passed_through_singularity(&self, start: &[f64; 9], end: &[f64; 9]) -> bool {
+        plunged_through_centre(start, end)
+    }
+
+    fn on_collision_course(&self, s: &[f64; 9]) -> bool {
+        on_radial_orbit(s)
     }
 
     /// A collision is judged at the positions where the velocity flow evaluated ∇U/U

@@ -41,7 +41,7 @@ pub const REGISTRATION: Registration = Registration {
     ],
     dim: <Kepler as SplitHamiltonian<6>>::PUBLIC_DIM,
     conserved: &["energy", "angular_momentum"],
-    centre: true,
+    centre: <Kepler as SplitHamiltonian<6>>::HAS_CENTRE,
     configure: |v| Box::new(KeplerParams::new(v.get(0), v.optional(1), v.get(2))),
 };
 
@@ -181,6 +181,13 @@ pub(crate) fn relativistic_energy(gm: f64, inv_c2: f64, r2: f64, v2: f64, h2: f6
     0.5 * v2 - gm / r2.sqrt() * (1.0 + h2 * inv_c2 / r2)
 }
 
+/// The energy budget ½v² + GM/r (1 + h²/(c² r²)) of one state: the magnitudes of the
+/// terms of `relativistic_energy`.
+#[inline(always)]
+pub(crate) fn relativistic_budget(gm: f64, inv_c2: f64, r2: f64, v2: f64, h2: f64) -> f64 {
+    0.5 * v2 + gm / r2.sqrt() * (1.0 + h2 * inv_c2 / r2)
+}
+
 /// The 3-vector in `s[..3]`.
 #[inline]
 pub(crate) fn vec3(s: &[f64]) -> Vector3<f64> {
@@ -203,10 +210,28 @@ pub(crate) fn on_radial_orbit<const N: usize>(s: &[f64; N]) -> bool {
     radial(&vec3(&s[..3]), &vec3(&s[3..6]))
 }
 
-/// Whether a kick/drift step from `start` to `end` (position in slots 0..3, velocity in
-/// 3..6) carried a radial plunge through r = 0 without a force evaluation seeing it.
+/// Whether a radial orbit (to round-off) went through its pericentre between the
+/// positions and velocities (r0, v0) and (r1, v1): a radial orbit's pericentre is the
+/// centre, so passing it, whatever the method made of the step, is a collision. It passed
+/// when its position reversed, or when it came in (or from rest) and leaves outward.
+pub(crate) fn radial_pericentre_passed(
+    r0: &Vector3<f64>,
+    v0: &Vector3<f64>,
+    r1: &Vector3<f64>,
+    v1: &Vector3<f64>,
+) -> bool {
+    radial(r0, v0) && (reversed(r0, r1) || (r0.dot(v0) <= 0.0 && r1.dot(v1) > 0.0))
+}
+
+/// `radial_pericentre_passed` for states with the position in slots 0..3 and the
+/// velocity in 3..6.
 pub(crate) fn plunged_through_centre<const N: usize>(start: &[f64; N], end: &[f64; N]) -> bool {
-    on_radial_orbit(start) && reversed(&vec3(&start[..3]), &vec3(&end[..3]))
+    radial_pericentre_passed(
+        &vec3(&start[..3]),
+        &vec3(&start[3..6]),
+        &vec3(&end[..3]),
+        &vec3(&end[3..6]),
+    )
 }
 
 /// (s[q..q+3] × s[p..p+3]) per lane.

@@ -108,6 +108,13 @@ impl SplitHamiltonian<6> for Kepler {
     }
 
     #[inline(always)]
+    fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 6]) -> Lanes<L> {
+        std::array::from_fn(|l| 0.5 * lane_v2(s, l) + self.gm / lane_r2(s, l).sqrt())
+    }
+
+    const HAS_CENTRE: bool = true;
+
+    #[inline(always)]
     fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 6]) -> [Lanes<L>; 3] {
         cross(s, 0, 3)
     }

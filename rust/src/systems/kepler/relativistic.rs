@@ -8,8 +8,8 @@
 //! stays separate, free of the extra multiply on its hot path.
 
 use super::{
-    cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, relativistic_energy,
-    relativistic_radial_factor, KeplerRelativistic,
+    cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, relativistic_budget,
+    relativistic_energy, relativistic_radial_factor, KeplerRelativistic,
 };
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
@@ -79,6 +79,16 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
             relativistic_energy(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
         })
     }
+
+    #[inline(always)]
+    fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
+        let inv_c2 = self.inv_c2();
+        std::array::from_fn(|l| {
+            relativistic_budget(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
+        })
+    }
+
+    const HAS_CENTRE: bool = true;
 
     #[inline(always)]
     fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 7]) -> [Lanes<L>; 3] {

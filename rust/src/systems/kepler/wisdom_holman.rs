@@ -30,7 +30,8 @@ use std::f64::consts::TAU;
 use nalgebra::Vector3;
 
 use super::{
-    cross, lane_r2, lane_v2, relativistic_energy, relativistic_radial_factor, KeplerWisdomHolman,
+    cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, relativistic_budget,
+    relativistic_energy, relativistic_radial_factor, KeplerWisdomHolman,
 };
 use crate::analytic::universal::{lagrange_coefficients, SolverError};
 use crate::lanes::{Block, Lanes, Update};
@@ -168,8 +169,26 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
     }
 
     #[inline(always)]
+    fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
+        let inv_c2 = self.inv_c2();
+        std::array::from_fn(|l| {
+            relativistic_budget(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
+        })
+    }
+
+    const HAS_CENTRE: bool = true;
+
+    #[inline(always)]
     fn angular_momentum<const L: usize>(&self, s: &[Lanes<L>; 7]) -> [Lanes<L>; 3] {
         cross(s, 0, 3)
+    }
+
+    fn passed_through_singularity(&self, start: &[f64; 7], end: &[f64; 7]) -> bool {
+        plunged_through_centre(start, end)
+    }
+
+    fn on_collision_course(&self, s: &[f64; 7]) -> bool {
+        on_radial_orbit(s)
     }
 
     fn fault(&self, s: &[f64; 7], closest: f64) -> Option<Fault> {
