@@ -2,6 +2,7 @@
 //! exact replay, and saving. Everything `integrate`, `Simulation`, batches and the
 //! benchmarks run ends up here.
 
+use super::events::{self, EventPlan, Found, Watch, EVENT_CHECK_INTERVAL};
 use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
@@ -49,7 +50,11 @@ impl<const L: usize> Monitor<L> {
     }
 
     #[inline(always)]
-    fn observe<S: SplitHamiltonian<N>, const N: usize>(&mut self, sys: &S, s: &[Lanes<L>; N]) {
+    pub(crate) fn observe<S: SplitHamiltonian<N>, const N: usize>(
+        &mut self,
+        sys: &S,
+        s: &[Lanes<L>; N],
+    ) {
         let e = sys.energy(s);
         for l in 0..L {
             let scale = if self.e0[l] == 0.0 {
@@ -72,7 +77,7 @@ impl<const L: usize> Monitor<L> {
         }
     }
 
-    fn lane(&self, l: usize) -> Monitor<1> {
+    pub(crate) fn lane(&self, l: usize) -> Monitor<1> {
         Monitor {
             e0: [self.e0[l]],
             h0: [[self.h0[0][l]], [self.h0[1][l]], [self.h0[2][l]]],
@@ -91,6 +96,8 @@ pub struct BlockState<const N: usize, const L: usize> {
     pub stops: Vec<(usize, Stop<N>)>,
     /// Lanes holding real orbits; the rest pad the block.
     pub lanes: usize,
+    /// Events met since the engine's owner last took them, in the order of the run.
+    pub found: Vec<Found<N>>,
 }
 
 impl<const N: usize, const L: usize> BlockState<N, L> {
@@ -120,13 +127,14 @@ pub struct SaveTarget<'a> {
 }
 
 #[inline(always)]
-fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+pub(crate) fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     b: &mut Block<N, L>,
     rate: &mut [Lanes<L>; N],
     monitor: &mut Option<Monitor<L>>,
     steps: u64,
+    mut watch: Option<(&mut Watch<L>, &EventPlan)>,
 ) {
     for _ in 0..steps {
         match stepper {
@@ -143,10 +151,13 @@ fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
         if let Some(m) = monitor.as_mut() {
             m.observe(sys, &b.s);
         }
+        if let Some((w, plan)) = watch.as_mut() {
+            w.observe(sys, plan, &b.s);
+        }
     }
 }
 
-fn initial_rate<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+pub(crate) fn initial_rate<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     b: &mut Block<N, L>,
@@ -187,7 +198,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
     for j in 0..chunk {
         let (prev, prev_comp, prev_monitor) = (b.lane(0), b.lane_comp(0), monitor);
         b.closest = [f64::INFINITY];
-        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1);
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
         if let Some(fault) = lane_fault(sys, &prev, &b.lane(0), b.closest[0]) {
             return Some(Stop {
                 fault,
@@ -229,7 +240,10 @@ fn save_rows<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
 }
 
 /// Advances one block by `steps`, saving after every `save_every`-th step of this call
-/// (none when `save_every` is 0). `steps_before` is the engine's step count on entry.
+/// (none when `save_every` is 0) and at the plan's output points met on the way (those
+/// at the call's first and last step included), recording the plan's events.
+/// `steps_before` is the engine's step count on entry.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
@@ -239,8 +253,22 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
     steps: u64,
     save_every: u64,
     mut target: SaveTarget<'_>,
+    plan: &EventPlan,
 ) {
     let mut rate = initial_rate(sys, stepper, &mut bs.block);
+    let mut watch = Watch::new(sys, plan, &bs.block);
+    let interval = if watch.is_some() {
+        EVENT_CHECK_INTERVAL
+    } else {
+        CHECK_INTERVAL
+    };
+    let write_points = |bs: &BlockState<N, L>, target: &mut SaveTarget<'_>, step: u64| {
+        let (rows_total, dim) = (target.rows_total, target.dim);
+        events::write_points::<S, U, N, L>(
+            sys, stepper, plan, bs, step, target.out, rows_total, dim,
+        );
+    };
+    write_points(bs, &mut target, steps_before);
     let mut done = 0u64;
     let mut saved = 0usize;
     while done < steps {
@@ -249,9 +277,14 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         } else {
             u64::MAX
         };
-        let chunk = CHECK_INTERVAL.min(steps - done).min(to_save);
+        let to_point = events::next_point_after(plan, steps_before + done)
+            .map_or(u64::MAX, |p| p - (steps_before + done));
+        let chunk = interval.min(steps - done).min(to_save).min(to_point);
         let start = bs.clone();
         bs.block.closest = [f64::INFINITY; L];
+        if let Some(w) = watch.as_mut() {
+            w.clear();
+        }
         run_steps::<S, U, N, L>(
             sys,
             stepper,
@@ -259,16 +292,20 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
             &mut rate,
             &mut bs.monitor,
             chunk,
+            watch.as_mut().map(|w| (w, plan)),
         );
         let mut parked = false;
         for lane in 0..bs.lanes {
-            if bs.running(lane)
-                && (sys
-                    .fault(&bs.block.lane(lane), bs.block.closest[lane])
-                    .is_some()
-                    || sys.on_collision_course(&start.block.lane(lane)))
+            if !bs.running(lane) {
+                continue;
+            }
+            let mut stop = None;
+            if sys
+                .fault(&bs.block.lane(lane), bs.block.closest[lane])
+                .is_some()
+                || sys.on_collision_course(&start.block.lane(lane))
             {
-                let stop = replay_lane::<S, U, N, L>(
+                stop = replay_lane::<S, U, N, L>(
                     sys,
                     stepper,
                     &start,
@@ -276,11 +313,24 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                     steps_before + done,
                     chunk,
                 );
-                if stop.is_some() {
-                    bs.set_stop(lane, stop);
-                    park_lane(bs, lane);
-                    parked = true;
-                }
+            }
+            if watch.as_ref().is_some_and(|w| w.crossed[lane]) {
+                stop = events::replay_lane::<S, U, N, L>(
+                    sys,
+                    stepper,
+                    plan,
+                    &start,
+                    lane,
+                    steps_before + done,
+                    chunk,
+                    stop,
+                    &mut bs.found,
+                );
+            }
+            if stop.is_some() {
+                bs.set_stop(lane, stop);
+                park_lane(bs, lane);
+                parked = true;
             }
         }
         if parked {
@@ -292,6 +342,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
             save_rows(sys, bs, &mut target, saved);
             saved += 1;
         }
+        write_points(bs, &mut target, steps_before + done);
     }
 }
 

@@ -3,6 +3,7 @@
 //! arithmetic (lanes never interact), so a state's trajectory is bit-identical whatever
 //! batch it rides in and whatever the thread count.
 
+pub mod events;
 pub mod kernel;
 pub mod pool;
 mod simd;
@@ -16,6 +17,7 @@ use crate::integrators::stepper::ScaledSplitting;
 use crate::integrators::Scheme;
 use crate::lanes::{Block, Compensated, Plain};
 use crate::systems::{Fault, SplitHamiltonian};
+use events::{EventPlan, EventRecord, EventSpec};
 use kernel::{export_states, BlockState, Monitor, SaveTarget, Stepper, Stop};
 
 /// Block width of a batch: a multiple of every x86-64 vector width in f64.
@@ -62,6 +64,14 @@ pub trait Engine: Send + Sync {
     fn snapshot(&self) -> Vec<f64>;
     /// Restores what `snapshot` gave (of an engine built with the same settings).
     fn restore(&mut self, data: &[f64]) -> Result<(), Error>;
+    /// The events to watch for from now on; `time_slot` is the public slot of the
+    /// physical time of a time-transformed method (event times are read from it).
+    fn set_events(&mut self, specs: Vec<EventSpec>, time_slot: Option<usize>) -> Result<(), Error>;
+    /// Chosen output times: each `advance` writes row i of `out` when it passes time i
+    /// (the sub-step from the step before it, on a copy); `save_every` rows are then off.
+    fn set_output_times(&mut self, times: &[f64]) -> Result<(), Error>;
+    /// The events met since the last call, by orbit, each orbit's in the order met.
+    fn take_events(&mut self) -> Vec<EventRecord>;
 }
 
 pub struct Batch<S: SplitHamiltonian<N>, const N: usize, const L: usize> {
@@ -71,6 +81,7 @@ pub struct Batch<S: SplitHamiltonian<N>, const N: usize, const L: usize> {
     n: usize,
     blocks: Vec<BlockState<N, L>>,
     steps_done: u64,
+    plan: EventPlan,
 }
 
 impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
@@ -94,10 +105,13 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
                     block,
                     stops: Vec::new(),
                     lanes: chunk.len(),
+                    found: Vec::new(),
                 }
             })
             .collect();
         Batch {
+            plan: EventPlan::new(Vec::new(), settings.dt, dim, None)
+                .expect("no events is a valid plan"),
             system,
             settings,
             stepper,
@@ -150,7 +164,8 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
                 .n
                 .checked_mul(rows_total)
                 .and_then(|v| v.checked_mul(dim))
-                == Some(out.len());
+                == Some(out.len())
+            && self.plan.points.len() <= rows_total;
         if !fits {
             return Err(invalid(
                 "advance: the output buffer does not fit the saved states",
@@ -163,6 +178,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
             )));
         }
         let (sys, stepper, compensated) = (&self.system, &self.stepper, self.settings.compensated);
+        let plan = &self.plan;
         let before = self.steps_done;
         let run = |bs: &mut BlockState<N, L>, slab: &mut [f64]| {
             let target = SaveTarget {
@@ -173,10 +189,12 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
             };
             if compensated {
                 simd::advance::<S, Compensated, N, L>(
-                    sys, stepper, bs, before, steps, save_every, target,
+                    sys, stepper, bs, before, steps, save_every, target, plan,
                 )
             } else {
-                simd::advance::<S, Plain, N, L>(sys, stepper, bs, before, steps, save_every, target)
+                simd::advance::<S, Plain, N, L>(
+                    sys, stepper, bs, before, steps, save_every, target, plan,
+                )
             }
         };
         let slab = L * rows_total * dim;
@@ -318,12 +336,36 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         self.steps_done = data[0].to_bits();
         Ok(())
     }
+
+    fn set_events(&mut self, specs: Vec<EventSpec>, time_slot: Option<usize>) -> Result<(), Error> {
+        let points = std::mem::take(&mut self.plan.points);
+        self.plan = EventPlan::new(specs, self.settings.dt, S::PUBLIC_DIM, time_slot)?;
+        self.plan.points = points;
+        Ok(())
+    }
+
+    fn set_output_times(&mut self, times: &[f64]) -> Result<(), Error> {
+        self.plan.set_times(times)
+    }
+
+    fn take_events(&mut self) -> Vec<EventRecord> {
+        let (sys, plan) = (&self.system, &self.plan);
+        let mut records = Vec::new();
+        for (i, bs) in self.blocks.iter_mut().enumerate() {
+            let mut found = std::mem::take(&mut bs.found);
+            // Found chunk by chunk: by lane, then in the order of the run.
+            found.sort_by_key(|f| f.lane);
+            records.extend(found.iter().map(|f| f.export(sys, plan, i * L)));
+        }
+        records
+    }
 }
 
 fn fault_code(f: Fault) -> f64 {
     match f {
         Fault::Collision => 1.0,
         Fault::NonFinite => 2.0,
+        Fault::Event => 3.0,
     }
 }
 
@@ -331,6 +373,7 @@ fn fault_from_code(c: f64) -> Result<Fault, Error> {
     match c {
         c if c == 1.0 => Ok(Fault::Collision),
         c if c == 2.0 => Ok(Fault::NonFinite),
+        c if c == 3.0 => Ok(Fault::Event),
         _ => Err(Error::CorruptState(format!(
             "engine state: unknown stop code {c}"
         ))),

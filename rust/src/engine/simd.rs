@@ -2,6 +2,7 @@
 //! generic function compiled three times; every lane operation is a correctly rounded
 //! IEEE operation, so all three give the same bits.
 
+use super::events::EventPlan;
 use super::kernel::{advance_block, BlockState, SaveTarget, Stepper};
 use crate::lanes::Update;
 use crate::systems::SplitHamiltonian;
@@ -47,24 +48,30 @@ pub fn advance<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
     steps: u64,
     save_every: u64,
     target: SaveTarget<'_>,
+    plan: &EventPlan,
 ) {
     #[cfg(target_arch = "x86_64")]
     if L > 1 {
         match level() {
             // SAFETY: the CPU was checked for the instructions each variant enables.
             Level::Avx512 => unsafe {
-                return avx512::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target);
+                return avx512::<S, U, N, L>(
+                    sys, stepper, bs, before, steps, save_every, target, plan,
+                );
             },
             Level::Avx2 => unsafe {
-                return avx2::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target);
+                return avx2::<S, U, N, L>(
+                    sys, stepper, bs, before, steps, save_every, target, plan,
+                );
             },
             Level::Baseline => {}
         }
     }
-    advance_block::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target)
+    advance_block::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target, plan)
 }
 
 #[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx2")]
 unsafe fn avx2<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
@@ -74,11 +81,13 @@ unsafe fn avx2<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
     steps: u64,
     save_every: u64,
     target: SaveTarget<'_>,
+    plan: &EventPlan,
 ) {
-    advance_block::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target)
+    advance_block::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target, plan)
 }
 
 #[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx512f")]
 unsafe fn avx512<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
@@ -88,6 +97,7 @@ unsafe fn avx512<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usi
     steps: u64,
     save_every: u64,
     target: SaveTarget<'_>,
+    plan: &EventPlan,
 ) {
-    advance_block::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target)
+    advance_block::<S, U, N, L>(sys, stepper, bs, before, steps, save_every, target, plan)
 }

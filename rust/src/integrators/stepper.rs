@@ -18,6 +18,15 @@ impl ScaledSplitting {
             drifts: s.drifts.iter().map(|b| b * h).collect(),
         }
     }
+
+    /// The same splitting over `theta` of the step: a sub-step of the same method
+    /// (θ = 1 gives the step's own coefficients, bit for bit).
+    pub fn fraction(&self, theta: f64) -> Self {
+        ScaledSplitting {
+            kicks: self.kicks.iter().map(|a| a * theta).collect(),
+            drifts: self.drifts.iter().map(|b| b * theta).collect(),
+        }
+    }
 }
 
 /// One step of a splitting. On entry `rate` holds the kick rate at the current

@@ -10,6 +10,7 @@ use numpy::{
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+use crate::engine::events::EventSpec;
 use crate::engine::{self, Engine};
 use crate::error::Error;
 use crate::registry::SystemSpec;
@@ -47,6 +48,9 @@ fn contiguous<'a, T>(r: Result<&'a [T], numpy::AsSliceError>, what: &str) -> PyR
 #[pyclass(module = "keplerfast._core", name = "Engine")]
 struct PyEngine {
     inner: Box<dyn Engine>,
+    spec: SystemSpec,
+    /// The engine's state carries the physical time as its last value.
+    time_transformed: bool,
 }
 
 #[pymethods]
@@ -76,7 +80,11 @@ impl PyEngine {
         let inner = py
             .detach(|| spec.engine(method, dt, compensated, monitor, y))
             .map_err(to_py_err)?;
-        Ok(PyEngine { inner })
+        Ok(PyEngine {
+            inner,
+            time_transformed: dim != spec.public_dim(),
+            spec,
+        })
     }
 
     #[getter]
@@ -157,6 +165,53 @@ impl PyEngine {
     fn restore(&mut self, data: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
         let d = contiguous(data.as_slice(), "snapshot")?;
         self.inner.restore(d).map_err(to_py_err)
+    }
+
+    /// Events to watch for: `(kind, index, value, direction, terminal)` each, kind one of
+    /// "pericentre", "apocentre", "crossing" (index, value, direction used by crossings).
+    fn set_events(&mut self, events: Vec<(String, usize, f64, i64, bool)>) -> PyResult<()> {
+        let specs = events
+            .iter()
+            .map(|(kind, index, value, direction, terminal)| {
+                EventSpec::parse(&self.spec, kind, *index, *value, *direction, *terminal)
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(to_py_err)?;
+        let time_slot = self.time_transformed.then(|| self.inner.public_dim() - 1);
+        self.inner.set_events(specs, time_slot).map_err(to_py_err)
+    }
+
+    /// Chosen output times: `advance` writes row i of `out` (shape `(n, len(times), dim)`)
+    /// when it passes `times[i]`.
+    fn set_output_times(&mut self, times: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let t = contiguous(times.as_slice(), "t_eval")?;
+        self.inner.set_output_times(t).map_err(to_py_err)
+    }
+
+    /// The events met since the last call: `(orbit (int64), event (int64), t, y (k, dim))`,
+    /// by orbit, each orbit's in the order met.
+    #[allow(clippy::type_complexity)]
+    fn take_events<'py>(
+        &mut self,
+        py: Python<'py>,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<i64>>,
+        Bound<'py, PyArray1<i64>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray2<f64>>,
+    )> {
+        let records = self.inner.take_events();
+        let dim = self.inner.public_dim();
+        let orbit = records.iter().map(|r| r.orbit as i64).collect();
+        let event = records.iter().map(|r| r.event as i64).collect();
+        let t = records.iter().map(|r| r.t).collect();
+        let y: Vec<f64> = records.iter().flat_map(|r| r.y.iter().copied()).collect();
+        Ok((
+            PyArray1::from_vec(py, orbit),
+            PyArray1::from_vec(py, event),
+            PyArray1::from_vec(py, t),
+            PyArray1::from_vec(py, y).reshape([records.len(), dim])?,
+        ))
     }
 }
 

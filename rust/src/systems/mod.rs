@@ -31,17 +31,20 @@ pub enum Fault {
     Collision,
     /// A state variable became NaN or infinite (overflow).
     NonFinite,
+    /// A terminal event: the orbit stopped where it met it.
+    Event,
 }
 
 impl Fault {
     /// Every status an orbit can have, by code: 0 is "ok", then each fault.
-    pub const STATUS_NAMES: [&'static str; 3] = ["ok", "collision", "non-finite"];
+    pub const STATUS_NAMES: [&'static str; 4] = ["ok", "collision", "non-finite", "event"];
 
     /// This fault's index in `STATUS_NAMES`.
     pub fn code(self) -> u8 {
         match self {
             Fault::Collision => 1,
             Fault::NonFinite => 2,
+            Fault::Event => 3,
         }
     }
 
@@ -49,6 +52,7 @@ impl Fault {
         match self {
             Fault::Collision => "collision",
             Fault::NonFinite => "non-finite",
+            Fault::Event => "event",
         }
     }
 }

@@ -1,0 +1,844 @@
+//! Events and chosen output times, on the method's own trajectory.
+//!
+//! An event is a sign change of an event function of the public state between the ends
+//! of a step. The kernel evaluates every function on every lane after every step (one
+//! pass over the lanes, see [`Watch`]) and only flags the lanes that crossed; a flagged
+//! lane is then replayed alone from its chunk's start (the same arithmetic, so the same
+//! bits) and each crossing is located by root finding on the fraction θ of the step:
+//! the state at θ is one sub-step of the method, of length θ·dt, from the step's start.
+//! A chosen output time is one such sub-step from the step before it, taken on a copy.
+//! Nothing here writes to the running block, so events and output times never change
+//! the run, and a lane's events depend only on that lane's states: batch = solo.
+
+use super::kernel::{initial_rate, run_steps, BlockState, Stepper, Stop};
+use crate::error::{invalid, Error};
+use crate::integrators::stepper::{rk4_step, splitting_step};
+use crate::lanes::{Block, Lanes, Update};
+use crate::registry::SystemSpec;
+use crate::systems::{Fault, SplitHamiltonian};
+
+/// Steps between two looks at the event flags while events are watched: a flagged lane
+/// is replayed from the chunk's start, so a short chunk keeps that replay cheap.
+pub const EVENT_CHECK_INTERVAL: u64 = 8;
+
+/// Width in θ (the fraction of the step) to which an event is located: 1e-12·|dt| in time.
+pub const ROOT_TOLERANCE: f64 = 1e-12;
+
+/// A scalar function of the public state whose zeros are events.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EventFunction {
+    /// `y[index] − value`.
+    Component { index: usize, value: f64 },
+    /// r·v of the relative coordinate r = y[r..r+3] − y[r_other..r_other+3] (nothing
+    /// subtracted when `None`), v likewise: zero at the apsides, rising through
+    /// pericentre and falling through apocentre.
+    RadialMotion {
+        r: usize,
+        r_other: Option<usize>,
+        v: usize,
+        v_other: Option<usize>,
+    },
+}
+
+impl EventFunction {
+    #[inline(always)]
+    pub fn eval(&self, y: &[f64]) -> f64 {
+        match *self {
+            EventFunction::Component { index, value } => y[index] - value,
+            EventFunction::RadialMotion {
+                r,
+                r_other,
+                v,
+                v_other,
+            } => {
+                let rel = |at: usize, other: Option<usize>, i: usize| match other {
+                    Some(o) => y[at + i] - y[o + i],
+                    None => y[at + i],
+                };
+                (0..3)
+                    .map(|i| rel(r, r_other, i) * rel(v, v_other, i))
+                    .sum()
+            }
+        }
+    }
+
+    /// The largest public index it reads.
+    fn max_index(&self) -> usize {
+        match *self {
+            EventFunction::Component { index, .. } => index,
+            EventFunction::RadialMotion {
+                r,
+                r_other,
+                v,
+                v_other,
+            } => {
+                [Some(r), r_other, Some(v), v_other]
+                    .into_iter()
+                    .flatten()
+                    .max()
+                    .unwrap_or(0)
+                    + 2
+            }
+        }
+    }
+}
+
+/// The apsis function of a system: r·v of its (relative) position, or ṙ in polar form.
+pub fn apsis_function(system: &SystemSpec) -> Option<EventFunction> {
+    match system {
+        SystemSpec::Kepler(_) | SystemSpec::KeplerRelativistic(_) => {
+            Some(EventFunction::RadialMotion {
+                r: 0,
+                r_other: None,
+                v: 3,
+                v_other: None,
+            })
+        }
+        SystemSpec::RadialKepler(_) => Some(EventFunction::Component {
+            index: 2,
+            value: 0.0,
+        }),
+        SystemSpec::TwoBody(_) => Some(EventFunction::RadialMotion {
+            r: 0,
+            r_other: Some(3),
+            v: 6,
+            v_other: Some(9),
+        }),
+        SystemSpec::SimplePendulum(_) | SystemSpec::SphericalPendulum(_) => None,
+    }
+}
+
+/// One event a run watches for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EventSpec {
+    pub function: EventFunction,
+    /// +1: upward crossings only, −1: downward only, 0: both.
+    pub direction: i8,
+    /// The orbit stops at its first such event.
+    pub terminal: bool,
+}
+
+impl EventSpec {
+    /// An event by its user-facing kind: "pericentre", "apocentre" or "crossing"
+    /// (of public component `index` through `value`, in `direction`).
+    pub fn parse(
+        system: &SystemSpec,
+        kind: &str,
+        index: usize,
+        value: f64,
+        direction: i64,
+        terminal: bool,
+    ) -> Result<Self, Error> {
+        let apsis = |direction| {
+            apsis_function(system)
+                .map(|function| EventSpec {
+                    function,
+                    direction,
+                    terminal,
+                })
+                .ok_or_else(|| {
+                    invalid(format!(
+                        "events: {kind:?} is defined for the Kepler problem, RadialKepler and \
+                         TwoBody, not for this system; use Event.crossing(index, value) instead"
+                    ))
+                })
+        };
+        match kind {
+            "pericentre" => apsis(1),
+            "apocentre" => apsis(-1),
+            "crossing" => {
+                let dim = system.public_dim();
+                if index >= dim {
+                    return Err(invalid(format!(
+                        "events: crossing index {index} is outside the state (dim {dim})"
+                    )));
+                }
+                if !value.is_finite() {
+                    return Err(invalid(format!(
+                        "events: crossing value must be finite, got {value}"
+                    )));
+                }
+                if !(-1..=1).contains(&direction) {
+                    return Err(invalid(format!(
+                        "events: crossing direction must be -1, 0 or +1, got {direction}"
+                    )));
+                }
+                Ok(EventSpec {
+                    function: EventFunction::Component { index, value },
+                    direction: direction as i8,
+                    terminal,
+                })
+            }
+            _ => Err(invalid(format!(
+                "events: unknown event kind {kind:?}; expected \"pericentre\", \"apocentre\" \
+                 or \"crossing\""
+            ))),
+        }
+    }
+
+    /// Whether the function going from `a` (a step's start) to `b` (its end) is this event.
+    #[inline(always)]
+    fn crossed(&self, a: f64, b: f64) -> bool {
+        let up = a < 0.0 && b >= 0.0;
+        let down = a > 0.0 && b <= 0.0;
+        match self.direction {
+            1 => up,
+            -1 => down,
+            _ => up || down,
+        }
+    }
+}
+
+/// A chosen output time: the state after `step` steps, then a sub-step of `theta`·dt.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutputPoint {
+    pub step: u64,
+    pub theta: f64,
+    /// Its row in the output.
+    pub row: usize,
+}
+
+/// What a run watches for and where it writes chosen output times; fixed per engine.
+#[derive(Clone, Debug, Default)]
+pub struct EventPlan {
+    pub specs: Vec<EventSpec>,
+    /// The distinct event functions, evaluated once per step each.
+    functions: Vec<EventFunction>,
+    /// For each spec, its function's index in `functions`.
+    function_of: Vec<usize>,
+    /// Sorted by step.
+    pub points: Vec<OutputPoint>,
+    pub dt: f64,
+    /// The public slot of the physical time for a time-transformed method, whose event
+    /// times are read from the state.
+    pub time_slot: Option<usize>,
+}
+
+impl EventPlan {
+    pub fn new(
+        specs: Vec<EventSpec>,
+        dt: f64,
+        public_dim: usize,
+        time_slot: Option<usize>,
+    ) -> Result<Self, Error> {
+        let mut functions: Vec<EventFunction> = Vec::new();
+        let mut function_of = Vec::with_capacity(specs.len());
+        for s in &specs {
+            if s.function.max_index() >= public_dim {
+                return Err(invalid("events: an event reads outside the state"));
+            }
+            let at = functions
+                .iter()
+                .position(|f| *f == s.function)
+                .unwrap_or_else(|| {
+                    functions.push(s.function);
+                    functions.len() - 1
+                });
+            function_of.push(at);
+        }
+        Ok(EventPlan {
+            specs,
+            functions,
+            function_of,
+            points: Vec::new(),
+            dt,
+            time_slot,
+        })
+    }
+
+    /// Chosen output times `times` (in order of the run: increasing for dt > 0,
+    /// decreasing for dt < 0, all on the run's side of 0), row i for time i.
+    pub fn set_times(&mut self, times: &[f64]) -> Result<(), Error> {
+        if self.time_slot.is_some() {
+            return Err(invalid(
+                "t_eval: a time-transformed method steps in a fictitious time, so an orbit's \
+                 physical time at each step is known only as it runs; use a fixed-step method",
+            ));
+        }
+        let dt = self.dt;
+        let mut points = Vec::with_capacity(times.len());
+        for (row, &t) in times.iter().enumerate() {
+            let steps = t / dt;
+            if !(steps.is_finite() && steps >= 0.0 && steps < 2f64.powi(63)) {
+                return Err(invalid(format!(
+                    "t_eval: {t} is not a finite time on the run's side of 0 (dt = {dt})"
+                )));
+            }
+            let mut step = steps.floor() as u64;
+            // The step before t, with t − step·dt in [0, dt) despite the rounding of t/dt.
+            let fraction = |step: u64| (t - step as f64 * dt) / dt;
+            while step > 0 && fraction(step) < 0.0 {
+                step -= 1;
+            }
+            while fraction(step) >= 1.0 {
+                step += 1;
+            }
+            points.push(OutputPoint {
+                step,
+                theta: fraction(step).max(0.0),
+                row,
+            });
+        }
+        if points.windows(2).any(|w| w[1].step < w[0].step) {
+            return Err(invalid(
+                "t_eval: times must be monotonic in the run's direction",
+            ));
+        }
+        self.points = points;
+        Ok(())
+    }
+
+    pub fn watches(&self) -> bool {
+        !self.specs.is_empty()
+    }
+
+    /// Each function's value at one lane's internal state.
+    fn values<S: SplitHamiltonian<N>, const N: usize>(&self, sys: &S, s: &[f64; N]) -> Vec<f64> {
+        let mut y = [0.0; N];
+        sys.to_public(s, &mut y);
+        self.functions.iter().map(|f| f.eval(&y)).collect()
+    }
+}
+
+/// Per lane: every function's value at the last step's end, and whether any changed sign
+/// since the flags were last cleared.
+#[derive(Clone, Debug)]
+pub struct Watch<const L: usize> {
+    previous: Vec<Lanes<L>>,
+    pub crossed: [bool; L],
+}
+
+/// Every lane's value of `f` at the block's states. The public state of a lane is built
+/// in a buffer of the internal size (no system's public state is larger).
+#[inline(always)]
+fn lane_values<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+    sys: &S,
+    f: &EventFunction,
+    s: &[Lanes<L>; N],
+) -> Lanes<L> {
+    std::array::from_fn(|l| {
+        let mut y = [0.0; N];
+        sys.to_public(&std::array::from_fn(|k| s[k][l]), &mut y);
+        f.eval(&y)
+    })
+}
+
+impl<const L: usize> Watch<L> {
+    pub fn new<S: SplitHamiltonian<N>, const N: usize>(
+        sys: &S,
+        plan: &EventPlan,
+        b: &Block<N, L>,
+    ) -> Option<Self> {
+        plan.watches().then(|| Watch {
+            previous: plan
+                .functions
+                .iter()
+                .map(|f| lane_values(sys, f, &b.s))
+                .collect(),
+            crossed: [false; L],
+        })
+    }
+
+    #[inline(always)]
+    pub fn observe<S: SplitHamiltonian<N>, const N: usize>(
+        &mut self,
+        sys: &S,
+        plan: &EventPlan,
+        s: &[Lanes<L>; N],
+    ) {
+        for (f, previous) in plan.functions.iter().zip(self.previous.iter_mut()) {
+            let now = lane_values(sys, f, s);
+            for l in 0..L {
+                let (a, b) = (previous[l], now[l]);
+                self.crossed[l] |= (a < 0.0 && b >= 0.0) || (a > 0.0 && b <= 0.0);
+            }
+            *previous = now;
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.crossed = [false; L];
+    }
+}
+
+/// An event met by one lane, in internal coordinates until exported.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Found<const N: usize> {
+    pub lane: usize,
+    pub event: usize,
+    /// Steps completed before the step it fell in.
+    pub step: u64,
+    pub theta: f64,
+    pub state: [f64; N],
+}
+
+/// An exported event: the orbit's flat index, the index of its spec, its time and the
+/// public state there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EventRecord {
+    pub orbit: usize,
+    pub event: usize,
+    pub t: f64,
+    pub y: Vec<f64>,
+}
+
+impl<const N: usize> Found<N> {
+    pub fn export<S: SplitHamiltonian<N>>(
+        &self,
+        sys: &S,
+        plan: &EventPlan,
+        first_orbit: usize,
+    ) -> EventRecord {
+        let mut y = vec![0.0; S::PUBLIC_DIM];
+        sys.to_public(&self.state, &mut y);
+        let t = match plan.time_slot {
+            Some(slot) => y[slot],
+            None => self.step as f64 * plan.dt + self.theta * plan.dt,
+        };
+        EventRecord {
+            orbit: first_orbit + self.lane,
+            event: self.event,
+            t,
+            y,
+        }
+    }
+}
+
+/// One sub-step of `theta`·dt of the method, from the states in `b`.
+#[inline(always)]
+pub fn substep<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    b: &mut Block<N, L>,
+    theta: f64,
+) {
+    match stepper {
+        Stepper::Splitting(c) => {
+            let mut rate = [[0.0; L]; N];
+            sys.kick_rate(b, &mut rate);
+            splitting_step::<S, U, N, L>(sys, &c.fraction(theta), b, &mut rate);
+        }
+        Stepper::Rk4(h) => rk4_step::<S, U, N, L>(sys, b, h * theta),
+    }
+}
+
+/// The state where `f` crosses zero in the step from `start` (value `g0`) to `end`
+/// (value `g1`, of the other sign or zero): Illinois regula falsi on θ, keeping a bracket,
+/// until it is narrower than `ROOT_TOLERANCE`; the bracket's end nearer the crossing.
+fn locate<S: SplitHamiltonian<N>, U: Update, const N: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    f: &EventFunction,
+    start: &Block<N, 1>,
+    end: &Block<N, 1>,
+    (g0, g1): (f64, f64),
+) -> (f64, Block<N, 1>) {
+    let value = |b: &Block<N, 1>| {
+        let mut y = [0.0; N];
+        sys.to_public(&b.lane(0), &mut y);
+        f.eval(&y)
+    };
+    let (mut a, mut ga, mut block_a) = (0.0, g0, *start);
+    let (mut b, mut gb, mut block_b) = (1.0, g1, *end);
+    if gb == 0.0 {
+        return (b, block_b);
+    }
+    let mut kept = 0i8;
+    // Bisection alone needs ~40 halvings; the cap only guards against a non-finite g.
+    for _ in 0..200 {
+        if b - a <= ROOT_TOLERANCE {
+            break;
+        }
+        let mut c = (a * gb - b * ga) / (gb - ga);
+        if !(c > a && c < b) {
+            c = 0.5 * (a + b);
+        }
+        // Never closer than half the tolerance to an end: a point just past a converged
+        // estimate brackets the root at once.
+        let margin = 0.5 * ROOT_TOLERANCE;
+        c = c.clamp(a + margin, b - margin);
+        let mut block_c = *start;
+        substep::<S, U, N, 1>(sys, stepper, &mut block_c, c);
+        let gc = value(&block_c);
+        if gc == 0.0 {
+            return (c, block_c);
+        }
+        if !gc.is_finite() {
+            // A sub-step that overflows cannot bracket: fall back to bisection.
+            (b, gb, block_b) = (c, gb, block_c);
+            continue;
+        }
+        if (gc > 0.0) == (gb > 0.0) {
+            (b, gb, block_b) = (c, gc, block_c);
+            if kept == -1 {
+                ga *= 0.5;
+            }
+            kept = -1;
+        } else {
+            (a, ga, block_a) = (c, gc, block_c);
+            if kept == 1 {
+                gb *= 0.5;
+            }
+            kept = 1;
+        }
+    }
+    // The true values (the Illinois weights scale them) decide the nearer end.
+    if value(&block_a).abs() <= value(&block_b).abs() {
+        (a, block_a)
+    } else {
+        (b, block_b)
+    }
+}
+
+/// Replays one flagged lane of a chunk from `start` step by step, records its events in
+/// `found` and returns where it stops: at its first terminal event, else `fault` (a
+/// fault the kernel found for this lane in the chunk; events stop at its step).
+#[allow(clippy::too_many_arguments)]
+pub fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    plan: &EventPlan,
+    start: &BlockState<N, L>,
+    lane: usize,
+    first_step: u64,
+    chunk: u64,
+    fault: Option<Stop<N>>,
+    found: &mut Vec<Found<N>>,
+) -> Option<Stop<N>> {
+    let steps = fault.map_or(chunk, |f| f.step - first_step);
+    let mut b = Block::<N, 1>::from_states(&[start.block.lane(lane)]);
+    b.set_lane(0, &start.block.lane(lane), &start.block.lane_comp(lane));
+    let mut monitor = start.monitor.as_ref().map(|m| m.lane(lane));
+    let mut rate = initial_rate(sys, stepper, &mut b);
+    let mut g_start = plan.values(sys, &b.lane(0));
+    let mut located: Vec<Option<(f64, Block<N, 1>)>> = vec![None; plan.functions.len()];
+    for j in 0..steps {
+        let (before, before_monitor) = (b, monitor);
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
+        let g_end = plan.values(sys, &b.lane(0));
+        located.iter_mut().for_each(|l| *l = None);
+        let mut hits: Vec<(f64, usize, Block<N, 1>)> = Vec::new();
+        for (e, spec) in plan.specs.iter().enumerate() {
+            let k = plan.function_of[e];
+            if !spec.crossed(g_start[k], g_end[k]) {
+                continue;
+            }
+            let (theta, at) = *located[k].get_or_insert_with(|| {
+                locate::<S, U, N>(
+                    sys,
+                    stepper,
+                    &plan.functions[k],
+                    &before,
+                    &b,
+                    (g_start[k], g_end[k]),
+                )
+            });
+            hits.push((theta, e, at));
+        }
+        hits.sort_by(|x, y| x.0.total_cmp(&y.0));
+        for (theta, event, at) in hits {
+            found.push(Found {
+                lane,
+                event,
+                step: first_step + j,
+                theta,
+                state: at.lane(0),
+            });
+            if plan.specs[event].terminal {
+                let mut m = before_monitor;
+                if let Some(m) = m.as_mut() {
+                    m.observe(sys, &at.s);
+                }
+                return Some(Stop {
+                    fault: Fault::Event,
+                    step: first_step + j,
+                    state: at.lane(0),
+                    comp: at.lane_comp(0),
+                    max_energy_error: m.map_or(f64::NAN, |m| m.max_de[0]),
+                    max_angular_momentum_error: m.map_or(f64::NAN, |m| m.max_dh[0]),
+                });
+            }
+        }
+        g_start = g_end;
+    }
+    fault
+}
+
+/// Writes the rows of the output points at `step` (the block's states are those after
+/// `step` steps): a sub-step of each point's θ on a copy; NaN for stopped lanes.
+pub fn write_points<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    plan: &EventPlan,
+    bs: &BlockState<N, L>,
+    step: u64,
+    out: &mut [f64],
+    rows_total: usize,
+    dim: usize,
+) {
+    let first = plan.points.partition_point(|p| p.step < step);
+    for p in plan.points[first..].iter().take_while(|p| p.step == step) {
+        let mut b = bs.block;
+        if p.theta > 0.0 {
+            substep::<S, U, N, L>(sys, stepper, &mut b, p.theta);
+        }
+        for lane in 0..bs.lanes {
+            let at = (lane * rows_total + p.row) * dim;
+            let dst = &mut out[at..at + dim];
+            if bs.running(lane) {
+                sys.to_public(&b.lane(lane), dst);
+            } else {
+                dst.fill(f64::NAN);
+            }
+        }
+    }
+}
+
+/// The step of the first output point after `step`, if any.
+pub fn next_point_after(plan: &EventPlan, step: u64) -> Option<u64> {
+    let i = plan.points.partition_point(|p| p.step <= step);
+    plan.points.get(i).map(|p| p.step)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::Engine;
+
+    fn kepler() -> SystemSpec {
+        SystemSpec::parse(
+            "Kepler",
+            &[("gm".into(), 1.0), ("collision_radius".into(), 0.0)],
+        )
+        .unwrap()
+    }
+
+    /// Bound orbits of eccentricities 0.1 … 0.8 starting at pericentre, a = 1.
+    fn orbits(n: usize) -> Vec<f64> {
+        (0..n)
+            .flat_map(|i| {
+                let e = 0.1 + 0.7 * i as f64 / n as f64;
+                let (rp, tilt) = (1.0 - e, 0.3 * i as f64);
+                let vp = ((1.0 + e) / rp).sqrt();
+                [rp, 0.0, 0.0, 0.0, vp * tilt.cos(), vp * tilt.sin()]
+            })
+            .collect()
+    }
+
+    fn apsides(spec: &SystemSpec, terminal: bool) -> Vec<EventSpec> {
+        vec![
+            EventSpec::parse(spec, "pericentre", 0, 0.0, 0, false).unwrap(),
+            EventSpec::parse(spec, "apocentre", 0, 0.0, 0, terminal).unwrap(),
+        ]
+    }
+
+    /// Runs `y` in engine calls of `calls` steps; (final states, events, statuses).
+    fn run(
+        method: &str,
+        y: &[f64],
+        calls: &[u64],
+        threads: Option<usize>,
+        events: Vec<EventSpec>,
+    ) -> (Vec<f64>, Vec<EventRecord>, Vec<super::super::OrbitStatus>) {
+        let spec = kepler();
+        let mut e = spec.engine(method, 0.01, true, false, y).unwrap();
+        e.set_events(events, None).unwrap();
+        let mut records = Vec::new();
+        for &steps in calls {
+            e.advance(steps, 0, &mut [], 0, 0, threads).unwrap();
+            records.extend(e.take_events());
+        }
+        records.sort_by_key(|r| r.orbit);
+        let mut out = vec![0.0; y.len()];
+        e.states(&mut out);
+        (out, records, e.statuses())
+    }
+
+    #[test]
+    fn events_never_change_the_run_and_are_the_same_in_batch_solo_and_any_chunking() {
+        let y = orbits(37);
+        let spec = kepler();
+        for method in ["leapfrog", "yoshida4", "rk4"] {
+            let (plain, none, _) = run(method, &y, &[1500], None, Vec::new());
+            assert!(none.is_empty());
+            let (with, events, _) = run(method, &y, &[1500], Some(2), apsides(&spec, false));
+            assert_eq!(plain, with, "{method}: events changed the run");
+            // 15 time units of orbits of period 2π from pericentre: apocentres at π and
+            // 3π, pericentres at 2π and 4π (the start, at r·v = 0, is no crossing).
+            assert_eq!(events.len(), 4 * 37, "{method}");
+            let (_, chunked, _) = run(
+                method,
+                &y,
+                &[1, 333, 7, 1159],
+                Some(1),
+                apsides(&spec, false),
+            );
+            assert_eq!(events, chunked, "{method}: chunking changed the events");
+            for i in [0, 17, 36] {
+                let (_, alone, _) = run(
+                    method,
+                    &y[6 * i..6 * i + 6],
+                    &[1500],
+                    None,
+                    apsides(&spec, false),
+                );
+                let batch: Vec<_> = events.iter().filter(|r| r.orbit == i).collect();
+                assert_eq!(alone.len(), batch.len(), "{method} orbit {i}");
+                for (a, b) in alone.iter().zip(batch) {
+                    assert_eq!(
+                        (a.event, a.t, &a.y),
+                        (b.event, b.t, &b.y),
+                        "{method} orbit {i}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_apsis_is_located_where_r_dot_v_vanishes_on_the_methods_sub_step() {
+        let y = orbits(5);
+        let (_, events, _) = run("yoshida8", &y, &[2000], None, apsides(&kepler(), false));
+        for r in &events {
+            let rv: f64 = (0..3).map(|i| r.y[i] * r.y[3 + i]).sum();
+            let scale = (0..3).map(|i| r.y[i] * r.y[i]).sum::<f64>().sqrt()
+                * (0..3).map(|i| r.y[3 + i] * r.y[3 + i]).sum::<f64>().sqrt();
+            // |d(r·v)/dt| ≲ v² + GM/r = O(scale / (a few dt)): a θ-bracket of 1e-12 gives
+            // r·v of order 1e-12 · dt · that rate.
+            assert!(rv.abs() < 1e-11 * scale, "r·v = {rv} at t = {}", r.t);
+        }
+        // Alternating pericentre / apocentre for each orbit, times increasing.
+        for i in 0..5 {
+            let mine: Vec<_> = events.iter().filter(|r| r.orbit == i).collect();
+            for w in mine.windows(2) {
+                assert_ne!(w[0].event, w[1].event);
+                assert!(w[1].t > w[0].t);
+            }
+        }
+    }
+
+    #[test]
+    fn a_terminal_event_stops_its_orbit_there_and_the_others_run_on() {
+        let y = orbits(3);
+        let (states, events, statuses) =
+            run("yoshida4", &y, &[400, 600], None, apsides(&kepler(), true));
+        for (i, status) in statuses.iter().enumerate() {
+            let (fault, step) = status.expect("every orbit reaches apocentre within 10 time units");
+            assert_eq!(fault, Fault::Event);
+            let last = events.iter().filter(|r| r.orbit == i).last().unwrap();
+            assert_eq!(
+                last.event, 1,
+                "the orbit's last event is the terminal apocentre"
+            );
+            assert_eq!(
+                &states[6 * i..6 * i + 6],
+                &last.y[..],
+                "final = the state at the event"
+            );
+            assert!(last.t >= step as f64 * 0.01 && last.t <= (step + 1) as f64 * 0.01);
+        }
+        // Without the terminal flag, the same first apocentres.
+        let (_, free, _) = run("yoshida4", &y, &[1000], None, apsides(&kepler(), false));
+        for i in 0..3 {
+            let first = free.iter().find(|r| r.orbit == i && r.event == 1).unwrap();
+            let stopped = events
+                .iter()
+                .find(|r| r.orbit == i && r.event == 1)
+                .unwrap();
+            assert_eq!(first, stopped);
+        }
+    }
+
+    #[test]
+    fn a_resumed_engine_finds_the_events_of_an_uninterrupted_one() {
+        let y = orbits(9);
+        let spec = kepler();
+        let (_, whole, _) = run("yoshida6", &y, &[1200], None, apsides(&spec, false));
+        let mut first = spec.engine("yoshida6", 0.01, true, false, &y).unwrap();
+        first.set_events(apsides(&spec, false), None).unwrap();
+        first.advance(517, 0, &mut [], 0, 0, None).unwrap();
+        let mut events = first.take_events();
+        let mut resumed = spec.engine("yoshida6", 0.01, true, false, &y).unwrap();
+        resumed.restore(&first.snapshot()).unwrap();
+        resumed.set_events(apsides(&spec, false), None).unwrap();
+        resumed.advance(683, 0, &mut [], 0, 0, None).unwrap();
+        events.extend(resumed.take_events());
+        events.sort_by_key(|r| r.orbit);
+        assert_eq!(events, whole);
+    }
+
+    fn run_with_dt(method: &str, y: &[f64], dt: f64, steps: u64) -> Vec<f64> {
+        let mut e = kepler().engine(method, dt, true, false, y).unwrap();
+        e.advance(steps, 0, &mut [], 0, 0, None).unwrap();
+        let mut out = vec![0.0; y.len()];
+        e.states(&mut out);
+        out
+    }
+
+    #[test]
+    fn output_times_are_sub_steps_from_the_step_before_and_leave_the_run_alone() {
+        let y = orbits(4);
+        let spec = kepler();
+        let times = [0.0, 0.005, 0.01, 1.2345, 3.0, 3.0, 7.777, 10.0];
+        let mut e = spec.engine("yoshida8", 0.01, true, false, &y).unwrap();
+        e.set_output_times(&times).unwrap();
+        let (n, k) = (4, times.len());
+        let mut out = vec![0.0; n * k * 6];
+        e.advance(600, 0, &mut out, k, 0, Some(2)).unwrap();
+        e.advance(400, 0, &mut out, k, 0, Some(2)).unwrap();
+        let mut fin = vec![0.0; n * 6];
+        e.states(&mut fin);
+        let (plain, _, _) = run("yoshida8", &y, &[1000], None, Vec::new());
+        assert_eq!(fin, plain);
+        for i in 0..n {
+            let r0 = std::array::from_fn(|j| y[6 * i + j]);
+            let v0 = std::array::from_fn(|j| y[6 * i + 3 + j]);
+            for (row, &t) in times.iter().enumerate() {
+                let (r, v) = crate::analytic::universal::propagate(1.0, r0, v0, t).unwrap();
+                let exact: Vec<f64> = r.iter().chain(v.iter()).copied().collect();
+                let got = &out[(i * k + row) * 6..(i * k + row + 1) * 6];
+                for j in 0..6 {
+                    assert!(
+                        (got[j] - exact[j]).abs() < 1e-9,
+                        "orbit {i} t {t}: {got:?} vs {exact:?}"
+                    );
+                }
+            }
+            // Half a step from the start (halving is exact, so the coefficients are the
+            // same): one step of dt/2.
+            let half = run_with_dt("yoshida8", &y[6 * i..6 * i + 6], 0.005, 1);
+            assert_eq!(&out[(i * k + 1) * 6..(i * k + 2) * 6], &half[..]);
+            // At the start and on the grid: the run's own states.
+            assert_eq!(&out[i * k * 6..i * k * 6 + 6], &y[6 * i..6 * i + 6]);
+            assert_eq!(
+                &out[(i * k + k - 1) * 6..(i * k + k) * 6],
+                &fin[6 * i..6 * i + 6]
+            );
+        }
+    }
+
+    #[test]
+    fn bad_events_and_times_are_refused() {
+        let spec = kepler();
+        let pendulum = SystemSpec::parse(
+            "SimplePendulum",
+            &[
+                ("length".into(), 1.0),
+                ("g".into(), 9.81),
+                ("mass".into(), 1.0),
+            ],
+        )
+        .unwrap();
+        assert!(EventSpec::parse(&pendulum, "pericentre", 0, 0.0, 0, false).is_err());
+        assert!(EventSpec::parse(&spec, "crossing", 6, 0.0, 0, false).is_err());
+        assert!(EventSpec::parse(&spec, "crossing", 0, f64::NAN, 0, false).is_err());
+        assert!(EventSpec::parse(&spec, "crossing", 0, 0.0, 2, false).is_err());
+        assert!(EventSpec::parse(&spec, "perihelion", 0, 0.0, 0, false).is_err());
+        let mut e = spec
+            .engine("leapfrog", 0.1, true, false, &orbits(1))
+            .unwrap();
+        assert!(e.set_output_times(&[1.0, 0.5]).is_err());
+        assert!(e.set_output_times(&[-1.0]).is_err());
+        assert!(e.set_output_times(&[f64::INFINITY]).is_err());
+    }
+}
