@@ -14,6 +14,7 @@ from . import _core
 from .analytic import Elements, elements, kepler_period, orbit_radius, areal_velocity, propagate_kepler
 from .analytic import state_from_elements
 from .checkpoint import CheckpointError, resume
+from .events import Event, Events
 from .simulation import Simulation, Trajectory, integrate
 from .analytic import ConicalPendulum, conical_pendulum, pendulum_period, small_angle_period
 from .systems import Kepler, System
@@ -41,6 +42,8 @@ __all__ = [
     "CheckpointError",
     "ConicalPendulum",
     "Elements",
+    "Event",
+    "Events",
     "Kepler",
     "RadialKepler",
     "SimplePendulum",

@@ -48,6 +48,7 @@ from . import _core
 from . import _validation as check
 
 if TYPE_CHECKING:
+    from .events import Event
     from .systems import System
 
 #: Results never depend on the thread count, so an absurd one is capped (the core caps
@@ -69,6 +70,8 @@ class Setup:
     dt: float
     compensated: bool
     monitor: bool
+    #: The checked `kf.Event`s the engine watches for (see `keplerfast.events`).
+    events: tuple["Event", ...] = ()
 
     @property
     def time_transformed(self) -> bool:
@@ -83,9 +86,12 @@ class Setup:
 
     def build(self, flat: NDArray[np.float64]) -> Any:
         """The core's engine for the states `flat` `(n, engine_dim)`, checked already."""
-        return _core.Engine(
+        engine = _core.Engine(
             self.system._core_system, self.system._params(), flat, self.dt, self.method, self.compensated, self.monitor
         )
+        if self.events:
+            engine.set_events([e._core() for e in self.events])
+        return engine
 
 
 def system(value: Any) -> "System":
@@ -112,9 +118,11 @@ def step_size(value: Any) -> float:
     return dt
 
 
-def setup(sys_: Any, method_: Any, dt: Any, compensated: Any, monitor: Any) -> Setup:
+def setup(sys_: Any, method_: Any, dt: Any, compensated: Any, monitor: Any, events: Any = None) -> Setup:
+    from .events import events_argument
+
     s = system(sys_)
-    return Setup(s, method(s, method_), step_size(dt), bool(compensated), bool(monitor))
+    return Setup(s, method(s, method_), step_size(dt), bool(compensated), bool(monitor), events_argument(s, events))
 
 
 def thread_count(value: Any) -> int | None:
@@ -180,6 +188,33 @@ class SaveSchedule:
             yield EngineCall(end - done, 0 if k is None else k, 0 if k is None else done // k + 1)
 
 
+@dataclass(frozen=True)
+class TimeSchedule:
+    """The states a run of `steps` steps keeps at chosen times `times` (`t_eval`): each
+    reached from the step before it by a sub-step of the method, on a copy, as the engine
+    passes it (`Engine.set_output_times`); row i is time i."""
+
+    steps: int
+    times: NDArray[np.float64]
+    dt: float
+
+    #: Not a `save_every` schedule (what `RunPlan.record` stores as save_every).
+    every = None
+
+    @property
+    def rows(self) -> int:
+        return int(self.times.shape[0])
+
+    def rows_filled(self, done: int) -> int:
+        """Rows surely written once `done` steps have run: the times before step `done`
+        (a time at that very step is written again by the next call, with the same bits)."""
+        return int(np.count_nonzero(self.times / self.dt < done))
+
+    def calls(self, done: int, end: int) -> Iterator[EngineCall]:
+        if end > done:
+            yield EngineCall(end - done, 0, 0)
+
+
 # --- memory ------------------------------------------------------------------------------
 
 
@@ -240,7 +275,7 @@ class RunPlan:
     on `threads` threads, with a progress bar or not, holding at most `memory_limit`
     bytes (`max_output_bytes`, default half the physical memory), checkpointing to `checkpoint` every `checkpoint_every` steps (or not)."""
 
-    schedule: SaveSchedule
+    schedule: SaveSchedule | TimeSchedule
     threads: int | None = None
     progress: bool = False
     max_output_bytes: int | None = None
@@ -267,16 +302,27 @@ class RunPlan:
         checkpoint: Any = None,
         checkpoint_every: Any = None,
         local: bool = True,
+        t_eval: Any = None,
+        dt: float | None = None,
     ) -> "RunPlan":
         """Checks every option (`local=False`: a distributed run, which has no progress
-        bar and no checkpoints of its own)."""
+        bar and no checkpoints of its own). `t_eval` (times within the run of `steps`
+        steps of `dt`) replaces the save schedule."""
         n = check.count("steps", steps)
         k = None if save_every is None else check.count("save_every", save_every, minimum=1)
+        schedule: SaveSchedule | TimeSchedule = SaveSchedule(n, k)
+        if t_eval is not None:
+            from .events import t_eval_argument
+
+            if k is not None:
+                raise ValueError("save_every: cannot be combined with t_eval (t_eval chooses the saved states)")
+            assert dt is not None
+            schedule = TimeSchedule(n, t_eval_argument(t_eval, dt, n), dt)
         if progress and not local:
             raise ValueError("progress: a progress bar is local; watch a distributed run on the Dask dashboard")
         limit = None if max_output_bytes is None else check.count("max_output_bytes", max_output_bytes)
         path, every = _checkpointing(checkpoint, checkpoint_every)
-        return cls(SaveSchedule(n, k), thread_count(threads), bool(progress), limit, path, every)
+        return cls(schedule, thread_count(threads), bool(progress), limit, path, every)
 
     def footprint(self, s: Setup, arr: np.ndarray) -> Footprint:
         """Everything an `integrate` of the states `arr` `(..., dim)` under this plan
@@ -304,11 +350,15 @@ class RunPlan:
     def record(self) -> dict[str, Any]:
         """The plan as a checkpoint stores it (the memory limit and progress bar belong
         to the process, not the run)."""
+        times = self.schedule.times if isinstance(self.schedule, TimeSchedule) else None
         return {
             "steps": self.steps,
             "save_every": self.schedule.every,
             "threads": self.threads,
             "checkpoint_every": self.checkpoint_every,
+            # JSON writes floats by repr, which reads back to the same bits.
+            "t_eval": None if times is None else times.tolist(),
+            "dt": None if times is None else self.schedule.dt,
         }
 
     @classmethod
@@ -322,6 +372,8 @@ class RunPlan:
             progress=options.get("progress", False),
             checkpoint=checkpoint,
             checkpoint_every=run["checkpoint_every"],
+            t_eval=run.get("t_eval"),
+            dt=run.get("dt"),
         )
 
 

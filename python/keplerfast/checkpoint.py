@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, Iterator
 import numpy as np
 
 from . import _catalog
+from .events import Event
 from . import _validation as check
 
 if TYPE_CHECKING:
@@ -297,10 +298,18 @@ def _describe(sim: "Simulation") -> tuple[dict[str, Any], dict[str, np.ndarray]]
         "monitor": sim.monitor,
         "batch_shape": list(sim.batch_shape),
         "steps_done": sim.steps_done,
+        "events": [e.record() for e in sim._setup.events],
     }
     # `load` builds an engine of the same settings from the current states (finite
     # ones, also for stopped orbits), then `restore` puts back every bit of its state.
-    return meta, {"states": sim.state.reshape(-1, sim.system.dim), "snapshot": sim._engine.snapshot()}
+    arrays = {"states": sim.state.reshape(-1, sim.system.dim), "snapshot": sim._engine.snapshot()}
+    if sim._setup.events:
+        # The events met so far: the engine holds none between calls.
+        found = sim.events
+        arrays.update(
+            {"events_orbit": found.orbit, "events_event": found.event, "events_t": found.t, "events_y": found.y}
+        )
+    return meta, arrays
 
 
 def _setup_of(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple["Setup", np.ndarray]:
@@ -312,7 +321,10 @@ def _setup_of(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray])
         raise CheckpointError(f"{source}: the checkpoint holds no simulation")
     try:
         system = _catalog.from_record(sim_meta["system"])
-        setup = _plan.setup(system, sim_meta["method"], sim_meta["dt"], sim_meta["compensated"], sim_meta["monitor"])
+        events = [Event.from_record(e) for e in sim_meta.get("events", [])]
+        setup = _plan.setup(
+            system, sim_meta["method"], sim_meta["dt"], sim_meta["compensated"], sim_meta["monitor"], events
+        )
         batch = tuple(int(s) for s in sim_meta["batch_shape"])
         states = check.state_array("states", arrays["states"].reshape(batch + (system.dim,)), system.dim)
     except (KeyError, TypeError, ValueError) as exc:
@@ -337,6 +349,11 @@ def _rebuild(source: Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) 
         sim = Simulation.__new__(Simulation)
         sim._start(setup, states)
         sim._engine.restore(arrays["snapshot"])
+        if setup.events:
+            found = tuple(arrays[f"events_{name}"] for name in ("orbit", "event", "t", "y"))
+            if found[3].shape != (found[2].size, setup.system.dim):
+                raise ValueError("the events' states do not match the system")
+            sim._found = [found]
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{source}: the checkpoint does not rebuild a simulation ({exc})") from None
     if sim.steps_done != sim_meta["steps_done"]:

@@ -7,14 +7,15 @@ import os
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, _plan
 from . import _validation as check
-from ._plan import RunPlan, SaveSchedule, Setup
+from ._plan import RunPlan, SaveSchedule, Setup, TimeSchedule
+from .events import Event, Events, gather
 from .checkpoint import RunCheckpoint, load_simulation, save_simulation
 from .systems import System
 
@@ -45,8 +46,9 @@ class Simulation:
         *,
         compensated: bool = True,
         monitor: bool = False,
+        events: Sequence[Event] | None = None,
     ) -> None:
-        s = _plan.setup(system, method, dt, compensated, monitor)
+        s = _plan.setup(system, method, dt, compensated, monitor, events)
         raw = check.state_array("y0", y0, s.system.dim)
         _plan.Footprint(_plan.engine_footprint(s, raw)).check(
             _plan.default_memory_limit(), "half the physical memory", "step fewer orbits per Simulation"
@@ -72,6 +74,8 @@ class Simulation:
         # Held by `step` across its calls into the core, so that two threads cannot
         # interleave one Simulation's chunks.
         self._stepping = threading.Lock()
+        # The events the engine met, as taken after each call (see `events`).
+        self._found: list[Any] = []
 
     @property
     def n(self) -> int:
@@ -158,6 +162,13 @@ class Simulation:
             if "borrow" not in str(exc):
                 raise
             raise _busy() from exc
+        if self._setup.events:
+            self._found.append(self._engine.take_events())
+
+    @property
+    def events(self) -> Events:
+        """The events met so far (of the `events=` given), a `kf.Events`."""
+        return gather(self._found, self._setup.events, self.batch_shape, self.system.dim, self.system)
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Writes a checkpoint to `path` atomically (see `keplerfast.checkpoint`)."""
@@ -203,6 +214,8 @@ class Trajectory:
     max_angular_momentum_error: Any = None
     interrupted: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
+    #: The events met (a `kf.Events`; empty when no `events=` were given).
+    events: Any = None
 
     def energy_error(self) -> FloatArray:
         """(E − E0)/|E0| per saved state, signed; E − E0 where E0 = 0."""
@@ -236,6 +249,8 @@ def integrate(
     max_output_bytes: int | None = None,
     checkpoint: str | os.PathLike[str] | None = None,
     checkpoint_every: int | None = None,
+    t_eval: ArrayLike | None = None,
+    events: Sequence[Event] | None = None,
 ) -> Trajectory:
     """Integrate `y0` `(dim,)` or `(..., dim)` for `steps` steps of `dt`.
 
@@ -249,8 +264,13 @@ def integrate(
     `checkpoint=path, checkpoint_every=k` writes a checkpoint (see `keplerfast.checkpoint`)
     at the start, every k steps and on Ctrl-C; `kf.resume(path)` finishes the run after a
     crash. Each checkpoint holds the states saved so far.
+
+    `t_eval` (times, monotonic, within the run) keeps the states at exactly those times
+    instead, each reached from the step before it by a sub-step of the method on a copy,
+    so the run itself is untouched. `events` (a sequence of `kf.Event`) are located on
+    the method's own trajectory (see `keplerfast.events`) and returned as `traj.events`.
     """
-    s = _plan.setup(system, method, dt, compensated, monitor)
+    s = _plan.setup(system, method, dt, compensated, monitor, events)
     plan = RunPlan.make(
         steps,
         save_every,
@@ -259,7 +279,14 @@ def integrate(
         max_output_bytes=max_output_bytes,
         checkpoint=checkpoint,
         checkpoint_every=checkpoint_every,
+        t_eval=t_eval,
+        dt=s.dt,
     )
+    if isinstance(plan.schedule, TimeSchedule) and s.time_transformed:
+        raise ValueError(
+            f"t_eval: {s.method} steps in a fictitious time, so each orbit's physical time at a step "
+            "is known only as it runs; use a fixed-step method (events work with it, in physical time)"
+        )
     raw = check.state_array("y0", y0, s.system.dim)
     plan.check_memory(s, raw)
     sim = Simulation.__new__(Simulation)
@@ -268,7 +295,8 @@ def integrate(
     writer = None if plan.checkpoint is None else RunCheckpoint(plan)
     try:
         out = np.empty((sim.n, plan.schedule.rows, s.engine_dim))
-        out[:, 0] = sim._engine.states()
+        if isinstance(plan.schedule, SaveSchedule):
+            out[:, 0] = sim._engine.states()
         if writer is not None:
             # At once, so a bad path fails before any work and an early crash is resumable.
             writer.write(sim, out)
@@ -282,6 +310,9 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
     """Drives `sim` (fresh, or resumed from a checkpoint) to `plan.steps`, filling `out`,
     and returns the Trajectory."""
     interrupted = False
+    timed = isinstance(plan.schedule, TimeSchedule)
+    if timed:
+        sim._engine.set_output_times(plan.schedule.times)
     bar = _progress_bar(plan.steps, sim.steps_done) if plan.progress else None
     try:
         _drive(sim, plan.schedule, out, plan.threads, bar, checkpoint)
@@ -297,24 +328,38 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
     dim = sim.system.dim
     current = sim._engine.states()
     final = current[:, :dim].reshape(sim.batch_shape + (dim,))
-    k = plan.schedule.every
-    if k is None:
-        out[:, 1] = current
-    elif done % k:
-        out[:, done // k + 1] = current
-    step_index = plan.schedule.step_numbers(done)
-    out = out[:, : len(step_index)]
     status, stop_step = sim._statuses()
-    if done > 0:
-        # The last row came from `state`; an orbit that stopped has no state at that time.
-        out[np.asarray(stop_step).reshape(-1) < done, -1] = np.nan
+    stopped = np.asarray(stop_step).reshape(-1) < done
+    found = sim.events
+    if timed:
+        t = plan.schedule.times
+        rows_of = out
+        if interrupted:
+            rows_of[:, plan.schedule.rows_filled(done) :] = np.nan
+        _blank_after_stops(rows_of, t, sim, np.asarray(status).reshape(-1), np.asarray(stop_step).reshape(-1), found)
+        rows = rows_of.reshape(sim.batch_shape + rows_of.shape[1:])
+        times: FloatArray = t
+    else:
+        k = plan.schedule.every
+        if k is None:
+            out[:, 1] = current
+        elif done % k:
+            out[:, done // k + 1] = current
+        step_index = plan.schedule.step_numbers(done)
+        out = out[:, : len(step_index)]
+        if done > 0:
+            # The last row came from `state`; an orbit that stopped has no state at that
+            # time, except at a terminal event, where it stopped with its state there.
+            at_event = np.asarray(status).reshape(-1) == "event"
+            out[stopped & ~at_event, -1] = np.nan
+        rows = out.reshape(sim.batch_shape + out.shape[1:])
+        times = rows[..., dim] if sim.time_transformed else np.multiply(step_index, sim.dt, dtype=np.float64)
     monitored = sim.monitored()
-    rows = out.reshape(sim.batch_shape + out.shape[1:])
     return Trajectory(
         system=sim.system,
         method=sim.method,
         dt=sim.dt,
-        t=rows[..., dim] if sim.time_transformed else np.multiply(step_index, sim.dt, dtype=np.float64),
+        t=times,
         y=rows[..., :dim],
         final=final if dim == current.shape[1] else np.ascontiguousarray(final),
         status=status,
@@ -323,7 +368,28 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
         max_energy_error=None if monitored is None else monitored[0],
         max_angular_momentum_error=None if monitored is None else monitored[1],
         interrupted=interrupted,
+        events=found,
     )
+
+
+def _blank_after_stops(
+    rows: FloatArray, t: FloatArray, sim: Simulation, status: Any, stop_step: Any, found: Events
+) -> None:
+    """NaN for the chosen times after an orbit stopped: after its terminal event, or
+    after the last step it completed before a fault."""
+    stopped = np.flatnonzero(status != "ok")
+    if stopped.size == 0:
+        return
+    end = stop_step[stopped] * sim.dt
+    # An orbit stopped by a terminal event: that event is its last.
+    at_event = status[stopped] == "event"
+    last = np.searchsorted(found.orbit, stopped[at_event], side="right") - 1
+    end[at_event] = found.t[last]
+    direction = 1.0 if sim.dt > 0 else -1.0
+    after = direction * (t[None, :] - end[:, None]) > 0
+    blanked = rows[stopped]
+    blanked[after] = np.nan
+    rows[stopped] = blanked
 
 
 def _drive(

@@ -10,7 +10,7 @@
 //! Nothing here writes to the running block, so events and output times never change
 //! the run, and a lane's events depend only on that lane's states: batch = solo.
 
-use super::kernel::{initial_rate, run_steps, BlockState, Stepper, Stop};
+use super::kernel::{self, initial_rate, run_steps, BlockState, Monitor, Stepper, Stop};
 use crate::error::{invalid, Error};
 use crate::integrators::stepper::{rk4_step, splitting_step};
 use crate::lanes::{Block, Lanes, Update};
@@ -18,7 +18,8 @@ use crate::registry::SystemSpec;
 use crate::systems::{Fault, SplitHamiltonian};
 
 /// Steps between two looks at the event flags while events are watched: a flagged lane
-/// is replayed from the chunk's start, so a short chunk keeps that replay cheap.
+/// is replayed from the stretch's start, so a short stretch keeps that replay cheap (the
+/// fault checks keep their own, longer interval).
 pub const EVENT_CHECK_INTERVAL: u64 = 8;
 
 /// Width in θ (the fraction of the step) to which an event is located: 1e-12·|dt| in time.
@@ -43,8 +44,15 @@ pub enum EventFunction {
 impl EventFunction {
     #[inline(always)]
     pub fn eval(&self, y: &[f64]) -> f64 {
+        self.eval_with(|i| y[i])
+    }
+
+    /// Its value from the public components `y(i)`: one expression for every caller, so
+    /// the kernel's watch and the replay see the same bits.
+    #[inline(always)]
+    fn eval_with(&self, y: impl Fn(usize) -> f64) -> f64 {
         match *self {
-            EventFunction::Component { index, value } => y[index] - value,
+            EventFunction::Component { index, value } => y(index) - value,
             EventFunction::RadialMotion {
                 r,
                 r_other,
@@ -52,12 +60,12 @@ impl EventFunction {
                 v_other,
             } => {
                 let rel = |at: usize, other: Option<usize>, i: usize| match other {
-                    Some(o) => y[at + i] - y[o + i],
-                    None => y[at + i],
+                    Some(o) => y(at + i) - y(o + i),
+                    None => y(at + i),
                 };
-                (0..3)
-                    .map(|i| rel(r, r_other, i) * rel(v, v_other, i))
-                    .sum()
+                rel(r, r_other, 0) * rel(v, v_other, 0)
+                    + rel(r, r_other, 1) * rel(v, v_other, 1)
+                    + rel(r, r_other, 2) * rel(v, v_other, 2)
             }
         }
     }
@@ -105,6 +113,23 @@ pub fn apsis_function(system: &SystemSpec) -> Option<EventFunction> {
             v_other: Some(9),
         }),
         SystemSpec::SimplePendulum(_) | SystemSpec::SphericalPendulum(_) => None,
+    }
+}
+
+/// How many leading public components a system's engines keep verbatim, as the internal
+/// slot of the same index (checked against `to_public` by a test): event functions of
+/// those alone are read straight from the lanes, a pass the compiler vectorises.
+pub fn verbatim_components(system: &SystemSpec) -> usize {
+    match system {
+        // [x, y, z, vx, vy, vz] first in every Kepler form (Newtonian, relativistic,
+        // Wisdom–Holman, logarithmic Hamiltonian).
+        SystemSpec::Kepler(_) | SystemSpec::KeplerRelativistic(_) => 6,
+        SystemSpec::TwoBody(_) => 12,
+        SystemSpec::SimplePendulum(_) => 2,
+        // [r, φ, ṙ, h]: φ̇ = h/r² is computed.
+        SystemSpec::RadialKepler(_) => 3,
+        // Integrated in Cartesian coordinates on the sphere.
+        SystemSpec::SphericalPendulum(_) => 0,
     }
 }
 
@@ -212,6 +237,8 @@ pub struct EventPlan {
     /// The public slot of the physical time for a time-transformed method, whose event
     /// times are read from the state.
     pub time_slot: Option<usize>,
+    /// Leading public components that are internal slots verbatim (`verbatim_components`).
+    verbatim: usize,
 }
 
 impl EventPlan {
@@ -220,6 +247,7 @@ impl EventPlan {
         dt: f64,
         public_dim: usize,
         time_slot: Option<usize>,
+        verbatim: usize,
     ) -> Result<Self, Error> {
         let mut functions: Vec<EventFunction> = Vec::new();
         let mut function_of = Vec::with_capacity(specs.len());
@@ -243,6 +271,7 @@ impl EventPlan {
             points: Vec::new(),
             dt,
             time_slot,
+            verbatim,
         })
     }
 
@@ -292,11 +321,17 @@ impl EventPlan {
         !self.specs.is_empty()
     }
 
-    /// Each function's value at one lane's internal state.
-    fn values<S: SplitHamiltonian<N>, const N: usize>(&self, sys: &S, s: &[f64; N]) -> Vec<f64> {
+    /// Each function's value at one lane's internal state, into `out`.
+    fn values<S: SplitHamiltonian<N>, const N: usize>(
+        &self,
+        sys: &S,
+        s: &[f64; N],
+        out: &mut Vec<f64>,
+    ) {
         let mut y = [0.0; N];
         sys.to_public(s, &mut y);
-        self.functions.iter().map(|f| f.eval(&y)).collect()
+        out.clear();
+        out.extend(self.functions.iter().map(|f| f.eval(&y)));
     }
 }
 
@@ -308,14 +343,57 @@ pub struct Watch<const L: usize> {
     pub crossed: [bool; L],
 }
 
-/// Every lane's value of `f` at the block's states. The public state of a lane is built
-/// in a buffer of the internal size (no system's public state is larger).
+/// Every lane's value of `f` at the block's states: straight from the lanes when `f`
+/// reads verbatim components only, else through each lane's public state (built in a
+/// buffer of the internal size: no system's public state is larger).
 #[inline(always)]
 fn lane_values<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     sys: &S,
     f: &EventFunction,
+    verbatim: usize,
     s: &[Lanes<L>; N],
 ) -> Lanes<L> {
+    if f.max_index() < verbatim {
+        let mut g = [0.0; L];
+        match *f {
+            EventFunction::Component { index, value } => {
+                for l in 0..L {
+                    g[l] = s[index][l] - value;
+                }
+            }
+            // `eval_with`'s arithmetic, written as whole-lane passes.
+            EventFunction::RadialMotion {
+                r,
+                r_other: None,
+                v,
+                v_other: None,
+            } => {
+                for l in 0..L {
+                    g[l] =
+                        s[r][l] * s[v][l] + s[r + 1][l] * s[v + 1][l] + s[r + 2][l] * s[v + 2][l];
+                }
+            }
+            EventFunction::RadialMotion {
+                r,
+                r_other: Some(ro),
+                v,
+                v_other: Some(vo),
+            } => {
+                for l in 0..L {
+                    let d = |a: usize, b: usize| s[a][l] - s[b][l];
+                    g[l] = d(r, ro) * d(v, vo)
+                        + d(r + 1, ro + 1) * d(v + 1, vo + 1)
+                        + d(r + 2, ro + 2) * d(v + 2, vo + 2);
+                }
+            }
+            EventFunction::RadialMotion { .. } => {
+                for (l, g) in g.iter_mut().enumerate() {
+                    *g = f.eval_with(|i| s[i][l]);
+                }
+            }
+        }
+        return g;
+    }
     std::array::from_fn(|l| {
         let mut y = [0.0; N];
         sys.to_public(&std::array::from_fn(|k| s[k][l]), &mut y);
@@ -333,7 +411,7 @@ impl<const L: usize> Watch<L> {
             previous: plan
                 .functions
                 .iter()
-                .map(|f| lane_values(sys, f, &b.s))
+                .map(|f| lane_values(sys, f, plan.verbatim, &b.s))
                 .collect(),
             crossed: [false; L],
         })
@@ -347,7 +425,7 @@ impl<const L: usize> Watch<L> {
         s: &[Lanes<L>; N],
     ) {
         for (f, previous) in plan.functions.iter().zip(self.previous.iter_mut()) {
-            let now = lane_values(sys, f, s);
+            let now = lane_values(sys, f, plan.verbatim, s);
             for l in 0..L {
                 let (a, b) = (previous[l], now[l]);
                 self.crossed[l] |= (a < 0.0 && b >= 0.0) || (a > 0.0 && b <= 0.0);
@@ -490,34 +568,123 @@ fn locate<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     }
 }
 
-/// Replays one flagged lane of a chunk from `start` step by step, records its events in
-/// `found` and returns where it stops: at its first terminal event, else `fault` (a
-/// fault the kernel found for this lane in the chunk; events stop at its step).
+/// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
+/// `first_step` steps) in stretches of `EVENT_CHECK_INTERVAL`, replaying after each the
+/// lanes whose event functions changed sign, from the stretch's start. Their events go
+/// to `pending`; a lane that meets a terminal event stops there (unless a fault came
+/// first in the chunk: then it stops at the fault) and is parked at once. Returns
+/// whether a lane was parked. Inlined into the kernel, so that it is compiled for the
+/// kernel's vector instructions.
 #[allow(clippy::too_many_arguments)]
-pub fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+#[inline(always)]
+pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     plan: &EventPlan,
-    start: &BlockState<N, L>,
-    lane: usize,
+    bs: &mut BlockState<N, L>,
+    rate: &mut [Lanes<L>; N],
+    watch: &mut Watch<L>,
+    chunk_start: &BlockState<N, L>,
     first_step: u64,
     chunk: u64,
-    fault: Option<Stop<N>>,
+    pending: &mut Vec<Found<N>>,
+) -> bool {
+    let mut parked = false;
+    let mut done = 0;
+    while done < chunk {
+        let stretch = EVENT_CHECK_INTERVAL.min(chunk - done);
+        let (start, start_monitor) = (bs.block, bs.monitor);
+        watch.clear();
+        run_steps::<S, U, N, L>(
+            sys,
+            stepper,
+            &mut bs.block,
+            rate,
+            &mut bs.monitor,
+            stretch,
+            Some((watch, plan)),
+        );
+        let mut stopped = false;
+        for lane in 0..bs.lanes {
+            if !(watch.crossed[lane] && bs.running(lane)) {
+                continue;
+            }
+            let at = first_step + done;
+            let lane_start = Start {
+                state: start.lane(lane),
+                comp: start.lane_comp(lane),
+                monitor: start_monitor.as_ref().map(|m| m.lane(lane)),
+            };
+            let Some(event_stop) =
+                replay_lane::<S, U, N>(sys, stepper, plan, &lane_start, lane, at, stretch, pending)
+            else {
+                continue;
+            };
+            // A fault earlier in the chunk (or in the event's own step) comes first.
+            let steps_to_event = event_stop.step - first_step + 1;
+            let fault = kernel::replay_lane::<S, U, N, L>(
+                sys,
+                stepper,
+                chunk_start,
+                lane,
+                first_step,
+                steps_to_event,
+            );
+            let stop = fault.unwrap_or(event_stop);
+            drop_from(pending, lane, stop.step + u64::from(fault.is_none()));
+            bs.set_stop(lane, Some(stop));
+            kernel::park_lane(bs, lane);
+            stopped = true;
+        }
+        if stopped {
+            // The rate is a pure function of the coordinates: the other lanes' bits stay.
+            *rate = initial_rate(sys, stepper, &mut bs.block);
+            parked = true;
+        }
+        done += stretch;
+    }
+    parked
+}
+
+/// Forgets `lane`'s pending events from step `step` on (after it stopped there).
+pub fn drop_from<const N: usize>(pending: &mut Vec<Found<N>>, lane: usize, step: u64) {
+    pending.retain(|f| f.lane != lane || f.step < step);
+}
+
+/// One lane at the start of a stretch.
+struct Start<const N: usize> {
+    state: [f64; N],
+    comp: [f64; N],
+    monitor: Option<Monitor<1>>,
+}
+
+/// Replays one flagged lane from `start` (after `first_step` steps) for `steps` steps,
+/// records its events in `found`, and returns its stop at its first terminal event.
+#[allow(clippy::too_many_arguments)]
+fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    plan: &EventPlan,
+    start: &Start<N>,
+    lane: usize,
+    first_step: u64,
+    steps: u64,
     found: &mut Vec<Found<N>>,
 ) -> Option<Stop<N>> {
-    let steps = fault.map_or(chunk, |f| f.step - first_step);
-    let mut b = Block::<N, 1>::from_states(&[start.block.lane(lane)]);
-    b.set_lane(0, &start.block.lane(lane), &start.block.lane_comp(lane));
-    let mut monitor = start.monitor.as_ref().map(|m| m.lane(lane));
+    let mut b = Block::<N, 1>::from_states(&[start.state]);
+    b.set_lane(0, &start.state, &start.comp);
+    let mut monitor = start.monitor;
     let mut rate = initial_rate(sys, stepper, &mut b);
-    let mut g_start = plan.values(sys, &b.lane(0));
+    let (mut g_start, mut g_end) = (Vec::new(), Vec::new());
+    plan.values(sys, &b.lane(0), &mut g_start);
     let mut located: Vec<Option<(f64, Block<N, 1>)>> = vec![None; plan.functions.len()];
+    let mut hits: Vec<(f64, usize, Block<N, 1>)> = Vec::new();
     for j in 0..steps {
         let (before, before_monitor) = (b, monitor);
         run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
-        let g_end = plan.values(sys, &b.lane(0));
+        plan.values(sys, &b.lane(0), &mut g_end);
         located.iter_mut().for_each(|l| *l = None);
-        let mut hits: Vec<(f64, usize, Block<N, 1>)> = Vec::new();
+        hits.clear();
         for (e, spec) in plan.specs.iter().enumerate() {
             let k = plan.function_of[e];
             if !spec.crossed(g_start[k], g_end[k]) {
@@ -536,7 +703,7 @@ pub fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             hits.push((theta, e, at));
         }
         hits.sort_by(|x, y| x.0.total_cmp(&y.0));
-        for (theta, event, at) in hits {
+        for &(theta, event, at) in &hits {
             found.push(Found {
                 lane,
                 event,
@@ -559,9 +726,9 @@ pub fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
                 });
             }
         }
-        g_start = g_end;
+        std::mem::swap(&mut g_start, &mut g_end);
     }
-    fault
+    None
 }
 
 /// Writes the rows of the output points at `step` (the block's states are those after
@@ -603,7 +770,6 @@ pub fn next_point_after(plan: &EventPlan, step: u64) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::Engine;
 
     fn kepler() -> SystemSpec {
         SystemSpec::parse(
@@ -642,7 +808,8 @@ mod tests {
     ) -> (Vec<f64>, Vec<EventRecord>, Vec<super::super::OrbitStatus>) {
         let spec = kepler();
         let mut e = spec.engine(method, 0.01, true, false, y).unwrap();
-        e.set_events(events, None).unwrap();
+        e.set_events(events, None, verbatim_components(&spec))
+            .unwrap();
         let mut records = Vec::new();
         for &steps in calls {
             e.advance(steps, 0, &mut [], 0, 0, threads).unwrap();
@@ -755,12 +922,16 @@ mod tests {
         let spec = kepler();
         let (_, whole, _) = run("yoshida6", &y, &[1200], None, apsides(&spec, false));
         let mut first = spec.engine("yoshida6", 0.01, true, false, &y).unwrap();
-        first.set_events(apsides(&spec, false), None).unwrap();
+        first
+            .set_events(apsides(&spec, false), None, verbatim_components(&spec))
+            .unwrap();
         first.advance(517, 0, &mut [], 0, 0, None).unwrap();
         let mut events = first.take_events();
         let mut resumed = spec.engine("yoshida6", 0.01, true, false, &y).unwrap();
         resumed.restore(&first.snapshot()).unwrap();
-        resumed.set_events(apsides(&spec, false), None).unwrap();
+        resumed
+            .set_events(apsides(&spec, false), None, verbatim_components(&spec))
+            .unwrap();
         resumed.advance(683, 0, &mut [], 0, 0, None).unwrap();
         events.extend(resumed.take_events());
         events.sort_by_key(|r| r.orbit);
@@ -815,6 +986,57 @@ mod tests {
                 &fin[6 * i..6 * i + 6]
             );
         }
+    }
+
+    /// `verbatim_components` against each engine form's own `to_public`.
+    #[test]
+    fn verbatim_components_are_the_internal_slots_of_the_same_index() {
+        use crate::systems::*;
+        fn check<S: SplitHamiltonian<N>, const N: usize>(sys: S, y: &[f64], verbatim: usize) {
+            let s = sys.from_public(y);
+            let mut back = vec![0.0; S::PUBLIC_DIM];
+            sys.to_public(&s, &mut back);
+            for i in 0..verbatim {
+                assert_eq!(s[i], y[i], "slot {i}");
+                assert_eq!(back[i], y[i], "public {i}");
+            }
+        }
+        let y: Vec<f64> = (0..13).map(|i| 0.37 + 0.11 * i as f64).collect();
+        let spec = |name: &str, params: &[(&str, f64)]| {
+            let p: Vec<(String, f64)> = params.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+            verbatim_components(&SystemSpec::parse(name, &p).unwrap())
+        };
+        let kepler = spec("Kepler", &[("gm", 1.0), ("collision_radius", 0.0)]);
+        check(Kepler::new(1.0), &y[..6], kepler);
+        check(KeplerRelativistic::new(1.0, 30.0), &y[..6], kepler);
+        check(
+            KeplerWisdomHolman::new(1.0, Some(30.0), 0.0),
+            &y[..6],
+            kepler,
+        );
+        check(KeplerLogH::new(1.0, None, 0.0), &y[..7], kepler);
+        let two = spec(
+            "TwoBody",
+            &[
+                ("m1", 1.0),
+                ("m2", 2.0),
+                ("G", 1.0),
+                ("collision_radius", 0.0),
+            ],
+        );
+        check(TwoBody::new(1.0, 2.0, 1.0), &y[..12], two);
+        let pendulum = [("length", 1.0), ("g", 9.81), ("mass", 1.0)];
+        check(
+            SimplePendulum::new(1.0, 9.81, 1.0),
+            &y[..2],
+            spec("SimplePendulum", &pendulum),
+        );
+        check(
+            RadialKepler::new(1.0, Some(30.0)),
+            &y[..4],
+            spec("RadialKepler", &[("gm", 1.0), ("c", 30.0)]),
+        );
+        assert_eq!(spec("SphericalPendulum", &pendulum), 0);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! exact replay, and saving. Everything `integrate`, `Simulation`, batches and the
 //! benchmarks run ends up here.
 
-use super::events::{self, EventPlan, Found, Watch, EVENT_CHECK_INTERVAL};
+use super::events::{self, EventPlan, Found, Watch};
 use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
@@ -183,7 +183,7 @@ fn lane_fault<S: SplitHamiltonian<N>, const N: usize>(
 }
 
 /// Replays one lane of a chunk step by step from its start and returns where it stops.
-fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+pub(crate) fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     start: &BlockState<N, L>,
@@ -215,7 +215,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
 
 /// A stopped lane keeps being computed with its block; give it a running neighbour's
 /// state so that it carries regular numbers (no overflow or subnormal slow paths).
-fn park_lane<const N: usize, const L: usize>(bs: &mut BlockState<N, L>, lane: usize) {
+pub(crate) fn park_lane<const N: usize, const L: usize>(bs: &mut BlockState<N, L>, lane: usize) {
     if let Some(donor) = (0..bs.lanes).find(|&l| bs.running(l)) {
         let (s, c) = (bs.block.lane(donor), bs.block.lane_comp(donor));
         bs.block.set_lane(lane, &s, &c);
@@ -257,11 +257,8 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
 ) {
     let mut rate = initial_rate(sys, stepper, &mut bs.block);
     let mut watch = Watch::new(sys, plan, &bs.block);
-    let interval = if watch.is_some() {
-        EVENT_CHECK_INTERVAL
-    } else {
-        CHECK_INTERVAL
-    };
+    // Held apart while the block runs, so that the chunks' start copies do not copy it.
+    let mut found = std::mem::take(&mut bs.found);
     let write_points = |bs: &BlockState<N, L>, target: &mut SaveTarget<'_>, step: u64| {
         let (rows_total, dim) = (target.rows_total, target.dim);
         events::write_points::<S, U, N, L>(
@@ -279,33 +276,45 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         };
         let to_point = events::next_point_after(plan, steps_before + done)
             .map_or(u64::MAX, |p| p - (steps_before + done));
-        let chunk = interval.min(steps - done).min(to_save).min(to_point);
+        let chunk = CHECK_INTERVAL.min(steps - done).min(to_save).min(to_point);
         let start = bs.clone();
         bs.block.closest = [f64::INFINITY; L];
-        if let Some(w) = watch.as_mut() {
-            w.clear();
-        }
-        run_steps::<S, U, N, L>(
-            sys,
-            stepper,
-            &mut bs.block,
-            &mut rate,
-            &mut bs.monitor,
-            chunk,
-            watch.as_mut().map(|w| (w, plan)),
-        );
-        let mut parked = false;
+        // This chunk's events: final once the fault checks below have passed.
+        let mut pending = Vec::new();
+        let mut parked = match watch.as_mut() {
+            None => {
+                run_steps::<S, U, N, L>(
+                    sys,
+                    stepper,
+                    &mut bs.block,
+                    &mut rate,
+                    &mut bs.monitor,
+                    chunk,
+                    None,
+                );
+                false
+            }
+            Some(w) => events::run_watched::<S, U, N, L>(
+                sys,
+                stepper,
+                plan,
+                bs,
+                &mut rate,
+                w,
+                &start,
+                steps_before + done,
+                chunk,
+                &mut pending,
+            ),
+        };
         for lane in 0..bs.lanes {
-            if !bs.running(lane) {
-                continue;
-            }
-            let mut stop = None;
-            if sys
-                .fault(&bs.block.lane(lane), bs.block.closest[lane])
-                .is_some()
-                || sys.on_collision_course(&start.block.lane(lane))
+            if bs.running(lane)
+                && (sys
+                    .fault(&bs.block.lane(lane), bs.block.closest[lane])
+                    .is_some()
+                    || sys.on_collision_course(&start.block.lane(lane)))
             {
-                stop = replay_lane::<S, U, N, L>(
+                let stop = replay_lane::<S, U, N, L>(
                     sys,
                     stepper,
                     &start,
@@ -313,26 +322,15 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                     steps_before + done,
                     chunk,
                 );
-            }
-            if watch.as_ref().is_some_and(|w| w.crossed[lane]) {
-                stop = events::replay_lane::<S, U, N, L>(
-                    sys,
-                    stepper,
-                    plan,
-                    &start,
-                    lane,
-                    steps_before + done,
-                    chunk,
-                    stop,
-                    &mut bs.found,
-                );
-            }
-            if stop.is_some() {
-                bs.set_stop(lane, stop);
-                park_lane(bs, lane);
-                parked = true;
+                if let Some(s) = stop {
+                    events::drop_from(&mut pending, lane, s.step);
+                    bs.set_stop(lane, stop);
+                    park_lane(bs, lane);
+                    parked = true;
+                }
             }
         }
+        found.append(&mut pending);
         if parked {
             // The rate is a pure function of the coordinates: the other lanes' bits stay.
             rate = initial_rate(sys, stepper, &mut bs.block);
@@ -344,6 +342,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         }
         write_points(bs, &mut target, steps_before + done);
     }
+    bs.found = found;
 }
 
 /// The block's public states now (stopped orbits at their last regular state).

@@ -66,7 +66,14 @@ pub trait Engine: Send + Sync {
     fn restore(&mut self, data: &[f64]) -> Result<(), Error>;
     /// The events to watch for from now on; `time_slot` is the public slot of the
     /// physical time of a time-transformed method (event times are read from it).
-    fn set_events(&mut self, specs: Vec<EventSpec>, time_slot: Option<usize>) -> Result<(), Error>;
+    /// `verbatim`: leading public components kept verbatim as internal slots
+    /// (`events::verbatim_components`), which the kernel reads straight from the lanes.
+    fn set_events(
+        &mut self,
+        specs: Vec<EventSpec>,
+        time_slot: Option<usize>,
+        verbatim: usize,
+    ) -> Result<(), Error>;
     /// Chosen output times: each `advance` writes row i of `out` when it passes time i
     /// (the sub-step from the step before it, on a copy); `save_every` rows are then off.
     fn set_output_times(&mut self, times: &[f64]) -> Result<(), Error>;
@@ -110,7 +117,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
             })
             .collect();
         Batch {
-            plan: EventPlan::new(Vec::new(), settings.dt, dim, None)
+            plan: EventPlan::new(Vec::new(), settings.dt, dim, None, 0)
                 .expect("no events is a valid plan"),
             system,
             settings,
@@ -337,9 +344,15 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         Ok(())
     }
 
-    fn set_events(&mut self, specs: Vec<EventSpec>, time_slot: Option<usize>) -> Result<(), Error> {
+    fn set_events(
+        &mut self,
+        specs: Vec<EventSpec>,
+        time_slot: Option<usize>,
+        verbatim: usize,
+    ) -> Result<(), Error> {
         let points = std::mem::take(&mut self.plan.points);
-        self.plan = EventPlan::new(specs, self.settings.dt, S::PUBLIC_DIM, time_slot)?;
+        let verbatim = verbatim.min(N);
+        self.plan = EventPlan::new(specs, self.settings.dt, S::PUBLIC_DIM, time_slot, verbatim)?;
         self.plan.points = points;
         Ok(())
     }

@@ -178,7 +178,10 @@ impl PyEngine {
             .collect::<Result<Vec<_>, _>>()
             .map_err(to_py_err)?;
         let time_slot = self.time_transformed.then(|| self.inner.public_dim() - 1);
-        self.inner.set_events(specs, time_slot).map_err(to_py_err)
+        let verbatim = engine::events::verbatim_components(&self.spec);
+        self.inner
+            .set_events(specs, time_slot, verbatim)
+            .map_err(to_py_err)
     }
 
     /// Chosen output times: `advance` writes row i of `out` (shape `(n, len(times), dim)`)
