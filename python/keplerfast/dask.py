@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from . import _core, _plan
-from ._plan import RunPlan
+from ._plan import RunPlan, TimeSchedule
+from .events import Event, Events, gather
 from .simulation import Trajectory
 from .simulation import integrate as _local_integrate
 from .systems import System
@@ -48,15 +49,22 @@ class DaskTrajectory:
     stop_step: Any
     max_energy_error: Any = None
     max_angular_momentum_error: Any = None
+    #: The `events=` given, and per chunk its events as a delayed (orbit, event, t, y)
+    #: with the chunk's local orbit indices, and the chunk's first global orbit index.
+    event_kinds: tuple[Event, ...] = ()
+    event_parts: tuple[Any, ...] = ()
+    chunk_starts: tuple[int, ...] = ()
 
     def compute(self, **compute_kwargs: Any) -> Trajectory:
-        """Runs the integration (each chunk once) and gathers it into a Trajectory."""
+        """Runs the integration (each chunk once) and gathers it into a Trajectory, with
+        the events of every chunk in one `kf.Events` (global orbit indices)."""
         monitored = self.max_energy_error is not None
         parts = [self.t, self.y, self.final, self.status, self.stop_step]
         if monitored:
             parts += [self.max_energy_error, self.max_angular_momentum_error]
-        values = dask.compute(*parts, **compute_kwargs)
+        values = dask.compute(*parts, *self.event_parts, **compute_kwargs)
         t, y, final, status, stop_step = values[:5]
+        found = values[len(parts):]
         return Trajectory(
             system=self.system,
             method=self.method,
@@ -69,7 +77,12 @@ class DaskTrajectory:
             stop_step=stop_step,
             max_energy_error=values[5] if monitored else None,
             max_angular_momentum_error=values[6] if monitored else None,
+            events=self._events(found, np.shape(final)[0]),
         )
+
+    def _events(self, found: tuple[Any, ...], n: int) -> Events:
+        shifted = [(orbit + start, event, t, y) for (orbit, event, t, y), start in zip(found, self.chunk_starts)]
+        return gather(shifted, self.event_kinds, (n,), self.system.dim, self.system)
 
 
 def _integrate_chunk(block: np.ndarray, system: System, dt: float, steps: int, options: dict[str, Any]) -> dict[str, Any]:
@@ -88,6 +101,8 @@ def _integrate_chunk(block: np.ndarray, system: System, dt: float, steps: int, o
     if traj.max_energy_error is not None:
         result["max_energy_error"] = traj.max_energy_error
         result["max_angular_momentum_error"] = traj.max_angular_momentum_error
+    ev = traj.events
+    result["events"] = (ev.orbit, ev.event, ev.t, ev.y)
     return result
 
 
@@ -104,15 +119,25 @@ def integrate(
     threads: int | None = None,
     compensated: bool = True,
     max_output_bytes: int | None = None,
+    t_eval: Any = None,
+    events: Any = None,
 ) -> DaskTrajectory:
     """`keplerfast.integrate` over a Dask array `y0` `(n, dim)` chunked along the
     orbits (the state axis is rechunked to one chunk). Nothing runs until the result's
     arrays are computed; `threads` and `max_output_bytes` apply to each chunk. Every
     option, and the memory the largest chunk will hold, is checked here, before the graph
     is built (and again by each chunk's `integrate`, on its worker); states are checked
-    for finiteness by the chunk that holds them, when it runs."""
-    s = _plan.setup(system, method, dt, compensated, monitor)
-    plan = RunPlan.make(steps, save_every, threads=threads, progress=progress, max_output_bytes=max_output_bytes, local=False)
+    for finiteness by the chunk that holds them, when it runs. `t_eval` and `events` are
+    those of the local `integrate`; the events of all chunks are gathered by `compute()`
+    with global orbit indices."""
+    s = _plan.setup(system, method, dt, compensated, monitor, events)
+    plan = RunPlan.make(
+        steps, save_every, threads=threads, progress=progress, max_output_bytes=max_output_bytes, local=False,
+        t_eval=t_eval, dt=s.dt,
+    )
+    timed = isinstance(plan.schedule, TimeSchedule)
+    if timed and s.time_transformed:
+        raise ValueError(f"t_eval: {s.method} steps in a fictitious time; use a fixed-step method")
     system, method, dt, dim = s.system, s.method, s.dt, s.system.dim
 
     states = y0 if isinstance(y0, da.Array) else da.asarray(y0)
@@ -136,6 +161,8 @@ def integrate(
         "threads": plan.threads,
         "compensated": s.compensated,
         "max_output_bytes": plan.max_output_bytes,
+        "t_eval": plan.schedule.times if timed else None,
+        "events": s.events,
     }
     rows = plan.schedule.rows
     time_transformed = s.time_transformed
@@ -144,8 +171,10 @@ def integrate(
         columns["t"] = []
     if monitor:
         columns.update(max_energy_error=[], max_angular_momentum_error=[])
+    event_parts, starts = [], np.concatenate([[0], np.cumsum(states.chunks[0])[:-1]]).astype(int).tolist()
     for block, b in zip(states.to_delayed().ravel(), states.chunks[0]):
         part = dask.delayed(_integrate_chunk, pure=True)(block, system, dt, plan.steps, options)
+        event_parts.append(part["events"])
         columns["y"].append(da.from_delayed(part["y"], shape=(b, rows, dim), dtype=np.float64))
         columns["final"].append(da.from_delayed(part["final"], shape=(b, dim), dtype=np.float64))
         columns["status"].append(da.from_delayed(part["status"], shape=(b,), dtype=_STATUS_DTYPE))
@@ -160,7 +189,7 @@ def integrate(
         system=system,
         method=method,
         dt=dt,
-        t=joined["t"] if time_transformed else plan.schedule.step_numbers() * dt,
+        t=joined["t"] if time_transformed else (plan.schedule.times if timed else plan.schedule.step_numbers() * dt),
         y=joined["y"],
         final=joined["final"],
         status=joined["status"],
@@ -168,4 +197,7 @@ def integrate(
         stop_step=joined["stop_step"],
         max_energy_error=joined.get("max_energy_error"),
         max_angular_momentum_error=joined.get("max_angular_momentum_error"),
+        event_kinds=s.events,
+        event_parts=tuple(event_parts),
+        chunk_starts=tuple(starts),
     )

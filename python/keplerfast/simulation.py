@@ -349,9 +349,10 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
         out = out[:, : len(step_index)]
         if done > 0:
             # The last row came from `state`; an orbit that stopped has no state at that
-            # time, except at a terminal event, where it stopped with its state there.
+            # time, except at a terminal event: its last row is the state there.
             at_event = np.asarray(status).reshape(-1) == "event"
             out[stopped & ~at_event, -1] = np.nan
+            out[at_event, -1] = current[at_event]
         rows = out.reshape(sim.batch_shape + out.shape[1:])
         times = rows[..., dim] if sim.time_transformed else np.multiply(step_index, sim.dt, dtype=np.float64)
     monitored = sim.monitored()

@@ -1,0 +1,58 @@
+"""`events`: the cost of watching for events. A batch run with two non-terminal events
+(pericentre and apocentre) against the same run without events, timed in interleaved
+rounds, for the leapfrog and yoshida4 at dt = P/1000 (G*M = 1, a = 1, e = 0.5, random
+orientation and phase): every step evaluates r·v on every orbit, and each of the two
+passages per orbit is located by root finding on the method's sub-steps.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+import keplerfast as kf
+from peers import measure
+
+from . import register
+from .common import PERIOD, Context, Meas, fmt_ns, fmt_ratio
+
+DT = PERIOD / 1000
+METHODS = ("leapfrog", "yoshida4")
+APSIDES = (kf.Event("pericentre"), kf.Event("apocentre"))
+
+
+def _timed(ctx: Context, y0: np.ndarray, steps: int, method: str, events: tuple, label: str) -> Meas:
+    def call() -> kf.Trajectory:
+        return kf.integrate(ctx.kepler, y0, DT, steps, method=method, threads=1, events=events)
+
+    timing, traj = measure(call, repeats=ctx.repeats_for(0.3), warmup=1)
+    found = 0 if traj.events is None else len(traj.events)
+    return Meas(label=label, code="keplerfast", n=y0.shape[0], steps=steps, dt=DT, seconds=timing.median,
+                seconds_min=timing.min, spread=timing.spread, repeats=len(timing.samples),
+                samples=list(timing.samples), final_energy_error=float("nan"), threads=1,
+                info={"method": method, "events": [e.label() for e in events], "found": found})
+
+
+@register("events", "cost of two non-terminal events (pericentre, apocentre) on a batch", order=70)
+def events(ctx: Context) -> dict[str, Any]:
+    n, steps = (1_000, 2_000) if ctx.quick else (4_000, 5_000)
+    y0 = ctx.orbits(n)
+    ctx.say(f"{n} orbits x {steps} steps of dt = P/1000 (e = 0.5), 1 thread, compensated; "
+            "ns per orbit-step, median of interleaved rounds (lower is better)")
+    rows, targets, out = [], [], []
+    for method in METHODS:
+        plain, watched = ctx.interleave([
+            lambda: _timed(ctx, y0, steps, method, (), f"{method}, no events"),
+            lambda: _timed(ctx, y0, steps, method, APSIDES, f"{method}, pericentre + apocentre"),
+        ])
+        assert plain is not None and watched is not None
+        ratio = watched.seconds / plain.seconds
+        for m in (plain, watched):
+            rows.append([m.label, fmt_ns(m.ns_per_orbit_step), fmt_ns(m.ns_min), f"{m.spread:.0%}",
+                         str(m.repeats), str(m.info["found"]), fmt_ratio(m.seconds / plain.seconds)])
+        out += [plain.to_json(), watched.to_json()]
+        targets.append(ctx.target(f"{method}: two non-terminal events cost <= 1.3x the run without",
+                                  value=ratio, limit=1.3, shown=f"{ratio:.2f}x", of=[plain, watched]))
+    ctx.table(["run", "ns/orbit-step", "min", "spread", "reps", "events found", "time / no events"], rows)
+    return {"rows": out, "targets": targets}
