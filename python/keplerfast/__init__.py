@@ -8,12 +8,14 @@ independent orbits on all cores.
 
 from __future__ import annotations
 
+import os
+
 from importlib.metadata import PackageNotFoundError, version
 
 from . import _core
 from .analytic import Elements, elements, kepler_period, orbit_radius, areal_velocity, propagate_kepler
 from .analytic import state_from_elements
-from .checkpoint import CheckpointError, resume
+from .checkpoint import CheckpointBusyError, CheckpointError, resume
 from .events import Event, Events
 from .simulation import Simulation, Trajectory, integrate
 from .analytic import ConicalPendulum, conical_pendulum, pendulum_period, small_angle_period
@@ -27,8 +29,16 @@ except PackageNotFoundError:  # running from a source tree
 
 simd_level = _core.simd_level
 
+
+def open(path: "str | os.PathLike[str]") -> Trajectory:  # noqa: A001 (the public name)
+    """The Trajectory of the Zarr store at `path`, written by `integrate(..., out=path)`
+    (its `y` reads from disk as it is sliced). Needs the `zarr` extra."""
+    from .store import open as open_store
+
+    return open_store(path)
+
 #: Submodules with optional dependencies, imported on first use (`kf.plot.orbit(...)`).
-_LAZY_SUBMODULES = ("cli", "dask", "demo", "plot")
+_LAZY_SUBMODULES = ("cli", "dask", "demo", "plot", "runfile", "store")
 
 
 def __getattr__(name: str) -> object:
@@ -39,6 +49,7 @@ def __getattr__(name: str) -> object:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
+    "CheckpointBusyError",
     "CheckpointError",
     "ConicalPendulum",
     "Elements",
@@ -57,6 +68,7 @@ __all__ = [
     "elements",
     "integrate",
     "kepler_period",
+    "open",
     "orbit_radius",
     "pendulum_period",
     "propagate_kepler",

@@ -36,6 +36,7 @@ changes what the run keeps or holds, its share of `RunPlan.footprint` and of
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,14 +71,11 @@ class Setup:
     dt: float
     compensated: bool
     monitor: bool
+    #: Whether `dt` is a step in a transformed time: the physical time t is then one
+    #: more value of the engine's state, after the system's own.
+    time_transformed: bool
     #: The checked `kf.Event`s the engine watches for (see `keplerfast.events`).
     events: tuple["Event", ...] = ()
-
-    @property
-    def time_transformed(self) -> bool:
-        """Whether `dt` is a step in a transformed time: the physical time t is then one
-        more value of the engine's state, after the system's own."""
-        return self.method in self.system.time_transformed_methods
 
     @property
     def engine_dim(self) -> int:
@@ -87,7 +85,7 @@ class Setup:
     def build(self, flat: NDArray[np.float64]) -> Any:
         """The core's engine for the states `flat` `(n, engine_dim)`, checked already."""
         engine = _core.Engine(
-            self.system._core_system, self.system._params(), flat, self.dt, self.method, self.compensated, self.monitor
+            self.system.name, self.system._params(), flat, self.dt, self.method, self.compensated, self.monitor
         )
         if self.events:
             engine.set_events([e._core() for e in self.events])
@@ -122,7 +120,10 @@ def setup(sys_: Any, method_: Any, dt: Any, compensated: Any, monitor: Any, even
     from .events import events_argument
 
     s = system(sys_)
-    return Setup(s, method(s, method_), step_size(dt), bool(compensated), bool(monitor), events_argument(s, events))
+    m = method(s, method_)
+    return Setup(
+        s, m, step_size(dt), bool(compensated), bool(monitor), m in s.time_transformed_methods, events_argument(s, events)
+    )
 
 
 def thread_count(value: Any) -> int | None:
@@ -238,8 +239,16 @@ class Footprint:
 
 
 def default_memory_limit() -> int:
-    """Half the machine's physical memory."""
-    return check.physical_memory_bytes() // 2
+    """The memory a call may hold unless told otherwise: half the machine's physical
+    memory, and no more than an address-space limit (`ulimit -v`) or the container's
+    memory limit leaves."""
+    limits = [check.physical_memory_bytes() // 2]
+    limits += [h for h in (check.address_space_headroom(), check.cgroup_headroom()) if h is not None]
+    return min(limits)
+
+
+#: How messages name the default limit.
+DEFAULT_LIMIT = "the default: half the physical memory, within any ulimit -v or container limit"
 
 
 def engine_bytes_per_state(s: Setup) -> int:
@@ -247,9 +256,15 @@ def engine_bytes_per_state(s: Setup) -> int:
     orbit's snapshot record (state, compensation, stop record, monitor), which bounds
     what it holds while running and while being built. Measured on a one-orbit engine,
     so it follows the core whatever its internal state size for the method."""
-    probe = np.zeros((1, s.engine_dim))
+    return _engine_bytes(s.system, s.method, s.compensated, s.monitor, s.engine_dim)
+
+
+@functools.lru_cache(maxsize=256)
+def _engine_bytes(system: "System", method: str, compensated: bool, monitor: bool, engine_dim: int) -> int:
+    probe = np.zeros((1, engine_dim))
     probe[0, 0] = 1.0  # a regular state of every system (r = 1, theta = 1)
-    return int(s.build(probe).snapshot().size) * _FLOAT
+    engine = _core.Engine(system.name, system._params(), probe, 1.0, method, compensated, monitor)
+    return int(engine.snapshot().size) * _FLOAT
 
 
 def input_copy_bytes(arr: np.ndarray) -> int:
@@ -264,6 +279,13 @@ def engine_footprint(s: Setup, arr: np.ndarray) -> dict[str, int]:
     n = arr.size // s.system.dim
     copied = input_copy_bytes(arr) + (n * s.engine_dim * _FLOAT if s.time_transformed else 0)
     return {"inputs copied": copied, "engine state": n * engine_bytes_per_state(s)}
+
+
+def propagation_footprint(n: int, k: int) -> Footprint:
+    """What `propagate_kepler` of n states at k times holds, counted from the shapes
+    alone, before any pass over the values: the states' copy (NaN rows are filled in one)
+    and finiteness mask, the times' copy and mask, and the output."""
+    return Footprint({"inputs copied": n * 6 * (_FLOAT + 1) + k * (_FLOAT + 1), "output": n * k * 6 * _FLOAT})
 
 
 # --- the run -----------------------------------------------------------------------------
@@ -343,7 +365,7 @@ class RunPlan:
     def check_memory(self, s: Setup, arr: np.ndarray) -> None:
         self.footprint(s, arr).check(
             self.memory_limit,
-            "max_output_bytes" if self.max_output_bytes is not None else "half the physical memory; max_output_bytes= sets it",
+            "max_output_bytes" if self.max_output_bytes is not None else f"max_output_bytes, {DEFAULT_LIMIT}",
             "save fewer states with a larger save_every (or None), or integrate fewer orbits per call",
         )
 

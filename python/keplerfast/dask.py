@@ -1,6 +1,6 @@
 """Batches beyond one machine: `keplerfast.dask.integrate` runs the local `integrate`
 on every chunk of a Dask array of states, on whatever `dask.distributed` client is
-active (or Dask's local scheduler). Optional extra: `pip install keplerfast[dask]`.
+active (or Dask's local scheduler). Optional extra: `pip install "keplerfast[dask]"` (from a source checkout: `pip install ".[dask]"`).
 
 Orbits never interact and each one's trajectory does not depend on the batch it rides
 in, so the result is bit for bit the local `integrate` of the whole array.
@@ -24,7 +24,7 @@ try:
     import dask
     import dask.array as da
 except ImportError:
-    raise ImportError("keplerfast.dask needs Dask: pip install keplerfast[dask]") from None
+    raise ImportError('keplerfast.dask needs Dask: pip install "keplerfast[dask]" (in a source checkout: pip install ".[dask]")') from None
 
 #: The dtype of a local run's status array: str, wide enough for every status name.
 _STATUS_DTYPE = np.array(_core.STATUS_NAMES).dtype
@@ -119,9 +119,10 @@ def integrate(
     threads: int | None = None,
     compensated: bool = True,
     max_output_bytes: int | None = None,
+    out: Any = None,
     t_eval: Any = None,
     events: Any = None,
-) -> DaskTrajectory:
+) -> "DaskTrajectory | StoreRun":
     """`keplerfast.integrate` over a Dask array `y0` `(n, dim)` chunked along the
     orbits (the state axis is rechunked to one chunk). Nothing runs until the result's
     arrays are computed; `threads` and `max_output_bytes` apply to each chunk. Every
@@ -129,7 +130,12 @@ def integrate(
     is built (and again by each chunk's `integrate`, on its worker); states are checked
     for finiteness by the chunk that holds them, when it runs. `t_eval` and `events` are
     those of the local `integrate`; the events of all chunks are gathered by `compute()`
-    with global orbit indices."""
+    with global orbit indices.
+
+    `out="run.zarr"`: every worker writes its orbits into one Zarr store (regions by
+    orbit, each a whole number of the store's chunks) as its run goes; the result is a
+    `StoreRun` whose `compute()` runs them and returns `kf.open(out)`, and
+    `dask.array.from_zarr(out, component="y")` reads the states back."""
     s = _plan.setup(system, method, dt, compensated, monitor, events)
     plan = RunPlan.make(
         steps, save_every, threads=threads, progress=progress, max_output_bytes=max_output_bytes, local=False,
@@ -138,6 +144,8 @@ def integrate(
     timed = isinstance(plan.schedule, TimeSchedule)
     if timed and s.time_transformed:
         raise ValueError(f"t_eval: {s.method} steps in a fictitious time; use a fixed-step method")
+    if out is not None and (timed or s.events):
+        raise ValueError("out: a Zarr store holds saved states only; integrate with t_eval or events without out=")
     system, method, dt, dim = s.system, s.method, s.dt, s.system.dim
 
     states = y0 if isinstance(y0, da.Array) else da.asarray(y0)
@@ -171,6 +179,8 @@ def integrate(
         columns["t"] = []
     if monitor:
         columns.update(max_energy_error=[], max_angular_momentum_error=[])
+    if out is not None:
+        return _into_store(s, plan, states, out)
     event_parts, starts = [], np.concatenate([[0], np.cumsum(states.chunks[0])[:-1]]).astype(int).tolist()
     for block, b in zip(states.to_delayed().ravel(), states.chunks[0]):
         part = dask.delayed(_integrate_chunk, pure=True)(block, system, dt, plan.steps, options)
@@ -201,3 +211,33 @@ def integrate(
         event_parts=tuple(event_parts),
         chunk_starts=tuple(starts),
     )
+
+
+@dataclass(frozen=True)
+class StoreRun:
+    """A `keplerfast.dask.integrate(..., out=path)` graph: `compute()` runs every chunk
+    (each writing its orbits into the store at `path`) and returns the store's
+    Trajectory; `written` is the Dask delayed object that does so."""
+
+    path: str
+    written: Any
+
+    def compute(self, **compute_kwargs: Any) -> Trajectory:
+        from .store import open as open_store
+
+        dask.compute(self.written, **compute_kwargs)
+        return open_store(self.path)
+
+
+def _into_store(s: "_plan.Setup", plan: RunPlan, states: Any, out: Any) -> StoreRun:
+    from . import store
+
+    chunks = tuple(int(c) for c in states.chunks[0])
+    path = str(store.create_shared(s, plan, chunks, out))
+    starts = np.cumsum((0,) + chunks[:-1])
+    local = RunPlan.make(plan.steps, plan.schedule.every, threads=plan.threads)
+    parts = [
+        dask.delayed(store.write_region, pure=False)(block, s, local, path, int(first))
+        for block, first in zip(states.to_delayed().ravel(), starts)
+    ]
+    return StoreRun(path, dask.delayed(store.complete_shared, pure=False)(path, plan.steps, parts))

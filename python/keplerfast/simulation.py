@@ -51,7 +51,7 @@ class Simulation:
         s = _plan.setup(system, method, dt, compensated, monitor, events)
         raw = check.state_array("y0", y0, s.system.dim)
         _plan.Footprint(_plan.engine_footprint(s, raw)).check(
-            _plan.default_memory_limit(), "half the physical memory", "step fewer orbits per Simulation"
+            _plan.default_memory_limit(), _plan.DEFAULT_LIMIT, "step fewer orbits per Simulation"
         )
         self._start(s, raw)
 
@@ -217,6 +217,25 @@ class Trajectory:
     #: The events met (a `kf.Events`; empty when no `events=` were given).
     events: Any = None
 
+    def __repr__(self) -> str:
+        """A few lines: system, method, shapes, status counts, maximum errors (monitored
+        over every step, else over the saved states of a small in-memory run)."""
+        statuses, counts = np.unique(np.atleast_1d(np.asarray(self.status)), return_counts=True)
+        lines = [
+            f"Trajectory: {self.system!r}, method {self.method!r}, {self.steps:,} steps of dt = {self.dt:g}"
+            + (" (interrupted)" if self.interrupted else ""),
+            f"  t {np.shape(self.t)}, y {np.shape(self.y)}, final {np.shape(self.final)}",
+            "  status: " + ", ".join(f"{n:,} {s}" for s, n in zip(statuses, counts)),
+        ]
+        if self.max_energy_error is not None:
+            lines.append(
+                f"  max over every step: |dE/E0| {np.nanmax(self.max_energy_error):.3g}, "
+                f"|dh|/|h0| {np.nanmax(self.max_angular_momentum_error):.3g}"
+            )
+        elif isinstance(self.y, np.ndarray) and 0 < self.y.size <= 1_000_000:
+            lines.append(f"  max at the saved states: |dE/E0| {np.nanmax(np.abs(self.energy_error()), initial=0.0):.3g}")
+        return "\n".join(lines)
+
     def energy_error(self) -> FloatArray:
         """(E − E0)/|E0| per saved state, signed; E − E0 where E0 = 0."""
         e = self.system.energy(self.y)
@@ -249,6 +268,7 @@ def integrate(
     max_output_bytes: int | None = None,
     checkpoint: str | os.PathLike[str] | None = None,
     checkpoint_every: int | None = None,
+    out: str | os.PathLike[str] | None = None,
     t_eval: ArrayLike | None = None,
     events: Sequence[Event] | None = None,
 ) -> Trajectory:
@@ -269,6 +289,10 @@ def integrate(
     instead, each reached from the step before it by a sub-step of the method on a copy,
     so the run itself is untouched. `events` (a sequence of `kf.Event`) are located on
     the method's own trajectory (see `keplerfast.events`) and returned as `traj.events`.
+
+    `out="run.zarr"` writes the saved states into a Zarr store as the run goes (see
+    `keplerfast.store`): memory holds one window of rows, whatever the output's size,
+    and checkpoints hold the engine state and the rows committed, not the states.
     """
     s = _plan.setup(system, method, dt, compensated, monitor, events)
     plan = RunPlan.make(
@@ -288,6 +312,13 @@ def integrate(
             "is known only as it runs; use a fixed-step method (events work with it, in physical time)"
         )
     raw = check.state_array("y0", y0, s.system.dim)
+    if out is not None:
+        from . import store
+
+        if isinstance(plan.schedule, TimeSchedule) or s.events:
+            raise ValueError("out: a Zarr store holds saved states only; integrate with t_eval or events without out=")
+
+        return store.integrate(s, plan, raw, out)
     plan.check_memory(s, raw)
     sim = Simulation.__new__(Simulation)
     sim._start(s, raw)
@@ -430,7 +461,7 @@ def _progress_bar(total: int, initial: int = 0) -> Callable[[int | None], None]:
     try:
         from tqdm.auto import tqdm
     except ImportError:
-        raise ImportError("progress=True needs tqdm: pip install keplerfast[progress]") from None
+        raise ImportError('progress=True needs tqdm: pip install "keplerfast[progress]" (in a source checkout: pip install ".[progress]")') from None
     bar = tqdm(total=total, initial=initial, unit="step", unit_scale=True, smoothing=0.1)
 
     def update(n: int | None) -> None:

@@ -8,8 +8,9 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use keplerfast::analytic::universal::{lagrange_coefficients, propagate, SolverError};
-use keplerfast::engine::Engine;
-use keplerfast::registry::SystemSpec;
+use keplerfast::engine::{Advance, Engine};
+use keplerfast::registry::{Registration, SystemSpec, SYSTEMS};
+use nalgebra::Vector3;
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
@@ -42,14 +43,10 @@ fn within<T: Send + 'static>(
 /// Engines the fuzzer got built (a fuzzer that builds none tests nothing).
 static BUILT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-const SYSTEMS: &[(&str, &[&str])] = &[
-    ("Kepler", &["gm", "collision_radius"]),
-    ("KeplerRelativistic", &["gm", "c", "collision_radius"]),
-    ("SimplePendulum", &["length", "g", "mass"]),
-    ("SphericalPendulum", &["length", "g", "mass"]),
-    ("RadialKepler", &["gm", "c"]),
-    ("TwoBody", &["m1", "m2", "G", "collision_radius"]),
-];
+/// The parameter names of a registered system, in constructor order.
+fn param_names(r: &Registration) -> Vec<&'static str> {
+    r.params.iter().map(|p| p.name).collect()
+}
 
 /// Floats a fuzzer should try: ordinary ones, the IEEE specials, the extremes.
 fn hostile_f64() -> impl Strategy<Value = f64> + Clone {
@@ -103,9 +100,9 @@ struct Run {
 fn runs() -> impl Strategy<Value = Run> {
     (0..SYSTEMS.len())
         .prop_flat_map(|system| {
-            let (_, names) = SYSTEMS[system];
-            let params = names
-                .iter()
+            let registration = &SYSTEMS[system];
+            let params = param_names(registration)
+                .into_iter()
                 .map(|n| {
                     // Sometimes drop a parameter, sometimes misname it.
                     prop_oneof![
@@ -115,7 +112,7 @@ fn runs() -> impl Strategy<Value = Run> {
                     ]
                 })
                 .collect::<Vec<_>>();
-            let dim = [6usize, 6, 2, 4, 4, 12][system];
+            let dim = registration.dim;
             let regular = move |n: usize| prop::collection::vec(-3.0f64..3.0, n * dim);
             let y = prop_oneof![
                 // Regular states, sometimes near the singularities or with huge values.
@@ -158,20 +155,20 @@ fn runs() -> impl Strategy<Value = Run> {
 
 /// Builds and advances the engine of `run`; returns what the checks below need.
 fn exercise(run: Run) -> Result<(), String> {
-    let (name, _) = SYSTEMS[run.system];
+    let registration = &SYSTEMS[run.system];
+    let name = registration.name;
     let spec = match SystemSpec::parse(name, &run.params) {
         Ok(s) => s,
         Err(_) => return Ok(()),
     };
-    // A parsed system has every parameter in its domain.
+    // A parsed system has every parameter a parameter of it, and in its domain.
     for (k, v) in &run.params {
-        if ["gm", "c", "length", "mass", "m1", "m2", "G"].contains(&k.as_str())
-            && !(v.is_finite() && *v > 0.0)
-        {
-            return Err(format!("{name}: accepted {k} = {v}"));
-        }
-        if k == "g" && !v.is_finite() {
-            return Err(format!("{name}: accepted g = {v}"));
+        match registration.params.iter().find(|p| p.name == k) {
+            None => return Err(format!("{name}: accepted a parameter {k}")),
+            Some(p) if !p.domain.contains(*v) => {
+                return Err(format!("{name}: accepted {k} = {v} ({:?})", p.domain))
+            }
+            Some(_) => {}
         }
     }
     let method = match &run.method {
@@ -218,17 +215,21 @@ fn exercise(run: Run) -> Result<(), String> {
     BUILT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     // A buffer of the wrong size is refused, not written out of bounds.
     let mut wrong = vec![0.0; n * dim + 1];
-    if engine.advance(3, 1, &mut wrong, 3, 0, run.threads).is_ok() {
+    if engine
+        .advance(
+            Advance::steps(3)
+                .saving(1, &mut wrong, 3, 0)
+                .threads(run.threads),
+        )
+        .is_ok()
+    {
         return Err("advance accepted a wrong-sized output buffer".into());
     }
     if engine
         .advance(
-            3,
-            1,
-            &mut vec![0.0; n * 3 * dim],
-            3,
-            usize::MAX,
-            run.threads,
+            Advance::steps(3)
+                .saving(1, &mut vec![0.0; n * 3 * dim], 3, usize::MAX)
+                .threads(run.threads),
         )
         .is_ok()
     {
@@ -241,7 +242,11 @@ fn exercise(run: Run) -> Result<(), String> {
         (run.steps / run.save_every) as usize
     };
     let mut out = vec![f64::NAN; n * rows * dim];
-    match engine.advance(run.steps, run.save_every, &mut out, rows, 0, run.threads) {
+    match engine.advance(
+        Advance::steps(run.steps)
+            .saving(run.save_every, &mut out, rows, 0)
+            .threads(run.threads),
+    ) {
         Ok(()) => {}
         // No thread pool of zero threads (a batch of one block needs none).
         Err(_) if run.threads == Some(0) => return Ok(()),
@@ -303,7 +308,11 @@ fn exercise(run: Run) -> Result<(), String> {
     }
     if again.restore(&garbage).is_ok() {
         let mut scratch = vec![0.0; 0];
-        let _ = again.advance(5, 0, &mut scratch, 0, 0, Some(1));
+        let _ = again.advance(
+            Advance::steps(5)
+                .saving(0, &mut scratch, 0, 0)
+                .threads(Some(1)),
+        );
         let mut s = vec![0.0; n * dim];
         again.states(&mut s);
         let _ = again.statuses();
@@ -347,9 +356,13 @@ proptest! {
 
     #[test]
     fn systems_parse_or_refuse(system in 0..SYSTEMS.len(), values in prop::collection::vec(hostile_f64(), 4)) {
-        let (name, names) = SYSTEMS[system];
-        let params: Vec<(String, f64)> = names.iter().zip(values).map(|(n, v)| (n.to_string(), v)).collect();
-        if let Ok(spec) = SystemSpec::parse(name, &params) {
+        let registration = &SYSTEMS[system];
+        let params: Vec<(String, f64)> = param_names(registration).iter().zip(values).map(|(n, v)| (n.to_string(), v)).collect();
+        let parsed = SystemSpec::parse(registration.name, &params);
+        // Refused exactly when a value is outside its domain.
+        let in_domains = registration.params.iter().zip(&params).all(|(p, (_, v))| p.domain.contains(*v));
+        prop_assert_eq!(parsed.is_ok(), in_domains, "{:?}", params);
+        if let Ok(spec) = parsed {
             // Its invariants of regular states are computable, without a panic.
             let dim = spec.public_dim();
             let y: Vec<f64> = (0..3 * dim).map(|k| 0.3 + 0.1 * k as f64).collect();
@@ -361,7 +374,7 @@ proptest! {
 
     #[test]
     fn unknown_systems_are_refused(name in "[A-Za-z]{0,20}") {
-        prop_assume!(!SYSTEMS.iter().any(|(n, _)| *n == name));
+        prop_assume!(!SYSTEMS.iter().any(|r| r.name == name));
         prop_assert!(SystemSpec::parse(&name, &[("gm".into(), 1.0)]).is_err());
     }
 }
@@ -410,26 +423,23 @@ proptest! {
         v0 in vec3(-3.0f64..3.0),
         t in -50.0f64..50.0,
     ) {
-        let rn = (r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2]).sqrt();
+        let rn = Vector3::from(r0).norm();
         prop_assume!(rn > 1e-2);
         let what = format!("propagate({gm}, {r0:?}, {v0:?}, {t})");
         let res = within(Duration::from_secs(5), what.clone(), move || propagate(gm, r0, v0, t));
         let (r, v) = match res {
-            Ok(x) => x,
+            Ok((r, v)) => (Vector3::from(r), Vector3::from(v)),
             // Only a genuine radial collision within t may fail.
             Err(SolverError::Singular) => return Ok(()),
             Err(e) => return Err(TestCaseError::fail(format!("{what}: {e}"))),
         };
-        let energy = |r: [f64; 3], v: [f64; 3]| {
-            0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) - gm / (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()
-        };
-        let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-        let (e0, e1) = (energy(r0, v0), energy(r, v));
-        let scale = 0.5 * (v0[0] * v0[0] + v0[1] * v0[1] + v0[2] * v0[2]) + gm / rn;
+        let (r0, v0) = (Vector3::from(r0), Vector3::from(v0));
+        let energy = |r: &Vector3<f64>, v: &Vector3<f64>| 0.5 * v.norm_squared() - gm / r.norm();
+        let (e0, e1) = (energy(&r0, &v0), energy(&r, &v));
+        let scale = 0.5 * v0.norm_squared() + gm / rn;
         prop_assert!((e1 - e0).abs() <= 1e-6 * scale, "{}: energy {} -> {}", what, e0, e1);
-        let (h0, h1) = (cross(r0, v0), cross(r, v));
-        let hn = (h0[0] * h0[0] + h0[1] * h0[1] + h0[2] * h0[2]).sqrt();
-        let dh = ((h1[0] - h0[0]).powi(2) + (h1[1] - h0[1]).powi(2) + (h1[2] - h0[2]).powi(2)).sqrt();
+        let (h0, h1) = (r0.cross(&v0), r.cross(&v));
+        let (hn, dh) = (h0.norm(), (h1 - h0).norm());
         prop_assert!(dh <= 1e-6 * (hn + rn * scale.sqrt()), "{}: h {:?} -> {:?}", what, h0, h1);
     }
 }

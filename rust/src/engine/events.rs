@@ -93,26 +93,26 @@ impl EventFunction {
 
 /// The apsis function of a system: r·v of its (relative) position, or ṙ in polar form.
 pub fn apsis_function(system: &SystemSpec) -> Option<EventFunction> {
-    match system {
-        SystemSpec::Kepler(_) | SystemSpec::KeplerRelativistic(_) => {
-            Some(EventFunction::RadialMotion {
-                r: 0,
-                r_other: None,
-                v: 3,
-                v_other: None,
-            })
-        }
-        SystemSpec::RadialKepler(_) => Some(EventFunction::Component {
+    match system.registration.name {
+        // [x, y, z, vx, vy, vz] in every Kepler form, with or without c.
+        "Kepler" => Some(EventFunction::RadialMotion {
+            r: 0,
+            r_other: None,
+            v: 3,
+            v_other: None,
+        }),
+        "RadialKepler" => Some(EventFunction::Component {
             index: 2,
             value: 0.0,
         }),
-        SystemSpec::TwoBody(_) => Some(EventFunction::RadialMotion {
+        // r = r1 − r2, v = v1 − v2.
+        "TwoBody" => Some(EventFunction::RadialMotion {
             r: 0,
             r_other: Some(3),
             v: 6,
             v_other: Some(9),
         }),
-        SystemSpec::SimplePendulum(_) | SystemSpec::SphericalPendulum(_) => None,
+        _ => None,
     }
 }
 
@@ -120,16 +120,16 @@ pub fn apsis_function(system: &SystemSpec) -> Option<EventFunction> {
 /// slot of the same index (checked against `to_public` by a test): event functions of
 /// those alone are read straight from the lanes, a pass the compiler vectorises.
 pub fn verbatim_components(system: &SystemSpec) -> usize {
-    match system {
+    match system.registration.name {
         // [x, y, z, vx, vy, vz] first in every Kepler form (Newtonian, relativistic,
         // Wisdom–Holman, logarithmic Hamiltonian).
-        SystemSpec::Kepler(_) | SystemSpec::KeplerRelativistic(_) => 6,
-        SystemSpec::TwoBody(_) => 12,
-        SystemSpec::SimplePendulum(_) => 2,
+        "Kepler" => 6,
+        "TwoBody" => 12,
+        "SimplePendulum" => 2,
         // [r, φ, ṙ, h]: φ̇ = h/r² is computed.
-        SystemSpec::RadialKepler(_) => 3,
-        // Integrated in Cartesian coordinates on the sphere.
-        SystemSpec::SphericalPendulum(_) => 0,
+        "RadialKepler" => 3,
+        // Integrated in Cartesian coordinates on the sphere; and any system not listed.
+        _ => 0,
     }
 }
 
@@ -770,6 +770,7 @@ pub fn next_point_after(plan: &EventPlan, step: u64) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::Advance;
 
     fn kepler() -> SystemSpec {
         SystemSpec::parse(
@@ -812,7 +813,7 @@ mod tests {
             .unwrap();
         let mut records = Vec::new();
         for &steps in calls {
-            e.advance(steps, 0, &mut [], 0, 0, threads).unwrap();
+            e.advance(Advance::steps(steps).threads(threads)).unwrap();
             records.extend(e.take_events());
         }
         records.sort_by_key(|r| r.orbit);
@@ -925,14 +926,14 @@ mod tests {
         first
             .set_events(apsides(&spec, false), None, verbatim_components(&spec))
             .unwrap();
-        first.advance(517, 0, &mut [], 0, 0, None).unwrap();
+        first.advance(Advance::steps(517)).unwrap();
         let mut events = first.take_events();
         let mut resumed = spec.engine("yoshida6", 0.01, true, false, &y).unwrap();
         resumed.restore(&first.snapshot()).unwrap();
         resumed
             .set_events(apsides(&spec, false), None, verbatim_components(&spec))
             .unwrap();
-        resumed.advance(683, 0, &mut [], 0, 0, None).unwrap();
+        resumed.advance(Advance::steps(683)).unwrap();
         events.extend(resumed.take_events());
         events.sort_by_key(|r| r.orbit);
         assert_eq!(events, whole);
@@ -940,7 +941,7 @@ mod tests {
 
     fn run_with_dt(method: &str, y: &[f64], dt: f64, steps: u64) -> Vec<f64> {
         let mut e = kepler().engine(method, dt, true, false, y).unwrap();
-        e.advance(steps, 0, &mut [], 0, 0, None).unwrap();
+        e.advance(Advance::steps(steps)).unwrap();
         let mut out = vec![0.0; y.len()];
         e.states(&mut out);
         out
@@ -955,8 +956,18 @@ mod tests {
         e.set_output_times(&times).unwrap();
         let (n, k) = (4, times.len());
         let mut out = vec![0.0; n * k * 6];
-        e.advance(600, 0, &mut out, k, 0, Some(2)).unwrap();
-        e.advance(400, 0, &mut out, k, 0, Some(2)).unwrap();
+        e.advance(
+            Advance::steps(600)
+                .threads(Some(2))
+                .saving(0, &mut out, k, 0),
+        )
+        .unwrap();
+        e.advance(
+            Advance::steps(400)
+                .threads(Some(2))
+                .saving(0, &mut out, k, 0),
+        )
+        .unwrap();
         let mut fin = vec![0.0; n * 6];
         e.states(&mut fin);
         let (plain, _, _) = run("yoshida8", &y, &[1000], None, Vec::new());
@@ -1007,14 +1018,12 @@ mod tests {
             verbatim_components(&SystemSpec::parse(name, &p).unwrap())
         };
         let kepler = spec("Kepler", &[("gm", 1.0), ("collision_radius", 0.0)]);
-        check(Kepler::new(1.0), &y[..6], kepler);
-        check(KeplerRelativistic::new(1.0, 30.0), &y[..6], kepler);
-        check(
-            KeplerWisdomHolman::new(1.0, Some(30.0), 0.0),
-            &y[..6],
-            kepler,
-        );
-        check(KeplerLogH::new(1.0, None, 0.0), &y[..7], kepler);
+        let newtonian = kepler::KeplerParams::new(1.0, None, 0.0);
+        let relativistic = kepler::KeplerParams::new(1.0, Some(30.0), 0.0);
+        check(Kepler(newtonian), &y[..6], kepler);
+        check(KeplerRelativistic(relativistic), &y[..6], kepler);
+        check(KeplerWisdomHolman(relativistic), &y[..6], kepler);
+        check(KeplerLogH(newtonian), &y[..7], kepler);
         let two = spec(
             "TwoBody",
             &[

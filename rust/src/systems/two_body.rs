@@ -4,9 +4,12 @@
 //! v1 += −h G m2 r/|r|³ and v2 += h G m1 r/|r|³, equal and opposite impulses, so the
 //! total momentum and angular momentum are conserved by each sub-flow.
 
-use super::kepler::cross;
+use nalgebra::Vector3;
+
+use super::kepler::{cross, radial, reversed, vec3};
 use super::{separation_fault, Fault, SplitHamiltonian};
 use crate::lanes::{add_scaled, Block, Lanes, Update};
+use crate::registry::{Domain, KickDrift, Param, Registration};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TwoBody {
@@ -35,6 +38,27 @@ fn separation2<const L: usize>(s: &[Lanes<L>; 12], l: usize) -> [f64; 4] {
     let d = [s[0][l] - s[3][l], s[1][l] - s[4][l], s[2][l] - s[5][l]];
     [d[0], d[1], d[2], d[0] * d[0] + d[1] * d[1] + d[2] * d[2]]
 }
+
+pub const REGISTRATION: Registration = Registration {
+    name: "TwoBody",
+    params: &[
+        Param::required("m1", Domain::Positive),
+        Param::required("m2", Domain::Positive),
+        Param::required("G", Domain::Positive),
+        Param::required("collision_radius", Domain::NonNegative),
+    ],
+    dim: <TwoBody as SplitHamiltonian<12>>::PUBLIC_DIM,
+    conserved: &["energy", "momentum", "angular_momentum"],
+    centre: true,
+    configure: |v| {
+        Box::new(KickDrift(TwoBody {
+            m1: v.get(0),
+            m2: v.get(1),
+            g: v.get(2),
+            collision_radius: v.get(3),
+        }))
+    },
+};
 
 impl SplitHamiltonian<12> for TwoBody {
     const PUBLIC_DIM: usize = 12;
@@ -109,32 +133,23 @@ impl SplitHamiltonian<12> for TwoBody {
     }
 
     fn passed_through_singularity(&self, start: &[f64; 12], end: &[f64; 12]) -> bool {
-        self.on_collision_course(start)
-            && super::kepler::reversed(&relative(start, 0), &relative(end, 0))
+        self.on_collision_course(start) && reversed(&relative(start, 0), &relative(end, 0))
     }
 
     fn on_collision_course(&self, s: &[f64; 12]) -> bool {
-        super::kepler::radial(&relative(s, 0), &relative(s, 6))
+        radial(&relative(s, 0), &relative(s, 6))
     }
 
     fn fault(&self, s: &[f64; 12], closest: f64) -> Option<Fault> {
-        let d = relative(s, 0);
-        separation_fault(
-            s,
-            d[0] * d[0] + d[1] * d[1] + d[2] * d[2],
-            closest,
-            self.collision_radius,
-        )
+        let r2 = relative(s, 0).norm_squared();
+        separation_fault(s, r2, closest, self.collision_radius)
     }
 }
 
-/// r1 − r2 (at = 0) or v1 − v2 (at = 6) of a two-body state.
-fn relative(s: &[f64; 12], at: usize) -> [f64; 3] {
-    [
-        s[at] - s[at + 3],
-        s[at + 1] - s[at + 4],
-        s[at + 2] - s[at + 5],
-    ]
+/// r1 − r2 (at = 0) or v1 − v2 (at = 6) of a two-body state: its reduction to the
+/// relative coordinate.
+fn relative(s: &[f64; 12], at: usize) -> Vector3<f64> {
+    vec3(&s[at..]) - vec3(&s[at + 3..])
 }
 
 #[cfg(test)]
