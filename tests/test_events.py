@@ -243,3 +243,27 @@ def test_dask_gathers_the_events_of_every_chunk_with_global_orbit_indices() -> N
     assert same_events(got.events, local.events)
     assert np.array_equal(got.y, local.y, equal_nan=True) and np.array_equal(got.final, local.final)
     assert list(got.status) == list(local.status)
+
+
+def test_the_command_line_records_events_and_chosen_times(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from keplerfast import cli, runfile
+
+    out = tmp_path / "run.npz"
+    argv = ["run", "kepler", "--gm", "1", "--elements", "1,0.6,0.1,0,0,0", "--dt", "1e-3", "--steps", "2e4",
+            "--event", "pericentre", "--event", "crossing:1:0:-1", "--t-eval", "0,1.5,19.5", "-o", str(out)]
+    assert cli.main(argv) == 0
+    assert "events (pericentre, crossing:1:0:down)" in capsys.readouterr().out
+    traj, meta = runfile.read(out)
+    direct = kf.integrate(kf.Kepler(), kf.state_from_elements(1.0, 1.0, 0.6, 0.1), 1e-3, 20_000, t_eval=[0, 1.5, 19.5],
+                          events=[kf.Event("pericentre"), kf.Event.crossing(1, 0.0, -1)])
+    assert same_events(traj.events, direct.events) and np.array_equal(traj.y, direct.y)
+    assert [e["kind"] for e in meta["events"]] == ["pericentre", "crossing"]
+    for bad in (["--event", "perihelion"], ["--event", "crossing:x"], ["--event", "crossing:9"],
+                ["--t-eval", "0,30"], ["--t-eval", "1", "--save-every", "10"]):
+        code = cli.main(argv[:10] + bad + ["-o", str(tmp_path / "bad.npz")])
+        assert code == 2
+        err = capsys.readouterr().err
+        assert err.startswith("keplerfast: error:") and ("--event" in err or "--t-eval" in err or "--save-every" in err), err
+    pytest.importorskip("matplotlib")
+    assert cli.main(["plot", str(out), "-o", str(tmp_path / "orbit.png")]) == 0
+    assert (tmp_path / "orbit.png").stat().st_size > 0

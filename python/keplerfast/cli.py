@@ -85,6 +85,24 @@ def _floats(text: str) -> np.ndarray:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _event(text: str) -> kf.Event:
+    """`pericentre`, `apocentre` or `crossing:INDEX[:VALUE[:DIRECTION]]`."""
+    kind, *rest = text.strip().split(":")
+    if kind in ("pericentre", "apocentre") and not rest:
+        return kf.Event(kind)
+    if kind == "crossing" and 1 <= len(rest) <= 3:
+        try:
+            index = int(rest[0])
+            value = float(rest[1]) if len(rest) > 1 else 0.0
+            direction = int(rest[2]) if len(rest) > 2 else 0
+            return kf.Event.crossing(index, value, direction)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
+    raise argparse.ArgumentTypeError(
+        f"expected pericentre, apocentre or crossing:INDEX[:VALUE[:DIRECTION]], got {text!r}"
+    )
+
+
 def _whole(text: str) -> int:
     """An integer, also written 1e6 or 1_000_000."""
     try:
@@ -178,12 +196,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 #: Options that define a run; `--resume` takes them all from the checkpoint.
 _RUN_DEFINITION = ("system", "state", "elements", "input", "method", "dt", "steps", "save_every",
-                   "monitor", "checkpoint", "checkpoint_every")
+                   "monitor", "checkpoint", "checkpoint_every", "t_eval", "event")
 
 #: The library's argument names as the command line spells them.
 _RUN_FLAGS = {"dt": "--dt", "steps": "--steps", "save_every": "--save-every", "method": "--method",
               "threads": "--threads", "checkpoint": "--checkpoint", "checkpoint_every": "--checkpoint-every",
-              "out": "-o"}
+              "out": "-o", "t_eval": "--t-eval", "events": "--event"}
 
 
 def _layout(cls: type[System]) -> str:
@@ -271,6 +289,12 @@ def _add_run(sub: Any, run_system: str | None) -> None:
     run.add_argument("--checkpoint", type=Path, metavar="PATH", help="write a checkpoint here as the run goes")
     run.add_argument("--checkpoint-every", type=_whole, metavar="K", help="checkpoint every K steps")
     run.add_argument("--resume", type=Path, metavar="PATH", help="finish the run checkpointed at PATH")
+    # Events and chosen output times (see docs/events.md).
+    run.add_argument("--t-eval", type=_floats, metavar="T,T,...",
+                     help="keep the states at exactly these times instead of every K steps (not with --save-every)")
+    run.add_argument("--event", type=_event, action="append", metavar="KIND",
+                     help="record events: pericentre, apocentre, or crossing:INDEX[:VALUE[:DIRECTION]] "
+                          "(component INDEX of the state through VALUE, default 0; DIRECTION +1, -1 or 0); repeatable")
     run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                      help="progress bar (default: when stdout is a terminal and tqdm is installed)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT",
@@ -433,6 +457,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 monitor=bool(args.monitor), threads=args.threads,
                 checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
                 out=args.output if _is_store(args.output) else None,
+                t_eval=args.t_eval, events=args.event,
             )
         except (TypeError, ValueError) as exc:
             if "max_output_bytes" in str(exc):
@@ -460,6 +485,8 @@ def _summary(path: Path, traj: Trajectory, metadata: dict[str, Any]) -> str:
         line += f"; {stopped:,} stopped early ({', '.join(sorted(set(statuses[statuses != 'ok'])))})"
     if traj.max_energy_error is not None:
         line += f"; max |dE/E0| over every step = {float(np.nanmax(traj.max_energy_error)):.3e}"
+    if traj.events is not None and traj.events.kinds:
+        line += f"; {len(traj.events):,} events ({', '.join(e.label() for e in traj.events.kinds)})"
     return line
 
 

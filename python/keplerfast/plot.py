@@ -100,6 +100,19 @@ def _orbit_states(traj: Trajectory, index: int) -> FloatArray:
     return s[np.all(np.isfinite(s), axis=-1)]
 
 
+_EVENT_MARKERS = ("D", "s", "^", "v")
+
+
+def _event_marks(traj: Trajectory, index: int) -> list[tuple[int, str, FloatArray]]:
+    """The events of orbit `index` by kind, to mark: (kind index, legend label, states)."""
+    ev = getattr(traj, "events", None)
+    if ev is None or not ev.kinds:
+        return []
+    mine = ev.select(orbit=index)
+    return [(k, f"{kind.label()} ({int(np.sum(mine.event == k))} events)", mine.y[mine.event == k])
+            for k, kind in enumerate(ev.kinds) if np.any(mine.event == k)]
+
+
 def _orbit_times(traj: Trajectory, index: int) -> FloatArray:
     t = np.asarray(traj.t, dtype=float)
     return t if t.ndim == 1 else t.reshape(-1, t.shape[-1])[index]
@@ -187,6 +200,10 @@ def orbit(traj: Trajectory, index: int = 0, ax: "Axes | None" = None) -> "Figure
     ax.plot(r * np.cos(phi + omega), r * np.sin(phi + omega), "-", lw=1.0, color="C1",
             label=f"{how}: {_eccentricity(e)}, ℓ = {_g(ell)} {scales.length_name}")
     ax.plot([0.0], [0.0], marker="*", ms=12, color="k", ls="none", label="focus (centre of mass)")
+    for k, label, ys in _event_marks(traj, index):
+        _, rel = view(traj.system).relative(traj.system, ys)  # type: ignore[misc]
+        ax.plot(rel[:, :3] @ p_hat / scales.length, rel[:, :3] @ q_hat / scales.length, _EVENT_MARKERS[k % 4],
+                ms=7, mfc="none", color=f"C{k + 3}", ls="none", label=label)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"along pericentre / {scales.length_name}")
     ax.set_ylabel(f"90° ahead, in the plane / {scales.length_name}")
@@ -465,6 +482,10 @@ def phase_portrait(traj: Trajectory, index: int = 0, ax: "Axes | None" = None) -
     ax.plot(np.insert(theta, jumps, np.nan), np.insert(theta_dot, jumps, np.nan), "-", lw=1.2, color="C0",
             label=f"{traj.method}, {len(theta)} saved states")
     ax.plot(theta[:1], theta_dot[:1], "o", color="C3", label="start")
+    for k, label, ys in _event_marks(traj, index):
+        marked = make(traj, ys)
+        ax.plot(marked.theta, marked.theta_dot / omega0, _EVENT_MARKERS[k % 4], ms=7, mfc="none",
+                color=f"C{k + 4}", ls="none", label=label)
     ax.set_xlim(*phase.theta_range)
     ax.set_ylim(-w_max / omega0, w_max / omega0)
     ax.set_xlabel("θ (rad)")

@@ -12,6 +12,7 @@ One numpy `.npz` (no pickles) holding arrays and a JSON description, version 1:
 | `energy_error` | `(..., n_saved)` | (E − E0)/\\|E0\\| |
 | `angular_momentum_error` | `(..., n_saved)` | where the system has one |
 | `max_energy_error`, `max_angular_momentum_error` | as `status` | with `--monitor` |
+| `events_orbit`, `events_event`, `events_t`, `events_y` | `(k,)`, `(k,)`, `(k,)`, `(k, dim)` | with `--event`: each event's orbit (flat index), kind (index into the metadata's `events`), time and state |
 | `metadata` | `()`, str | JSON: `format` = "keplerfast-run", `format_version`, `system`, `system_class`, `parameters`, `method`, `dt`, `steps`, `batch_shape`, `interrupted`, and how the run was made |
 
 Arrays load with `numpy.load`; the metadata with `json.loads(str(f["metadata"]))`.
@@ -80,6 +81,10 @@ def write(path: str | os.PathLike[str], traj: Trajectory, meta: dict[str, Any]) 
     if traj.max_energy_error is not None:
         arrays["max_energy_error"] = np.asarray(traj.max_energy_error)
         arrays["max_angular_momentum_error"] = np.asarray(traj.max_angular_momentum_error)
+    if traj.events is not None and traj.events.kinds:
+        ev = traj.events
+        arrays.update(events_orbit=ev.orbit, events_event=ev.event, events_t=ev.t, events_y=ev.y)
+        arrays["metadata"] = np.array(json.dumps({**meta, "events": [e.record() for e in ev.kinds]}))
     with atomic_file(Path(path)) as f:
         np.savez(f, **arrays)
 
@@ -162,6 +167,8 @@ def read(path: str | os.PathLike[str]) -> tuple[Trajectory, dict[str, Any]]:
     def scalar_or_array(a: np.ndarray | None, kind: type) -> Any:
         return None if a is None else (kind(a) if a.ndim == 0 else a)
 
+    events = _events(source, arrays, meta, system, batch)
+
     traj = Trajectory(
         system=system,
         method=method,
@@ -175,5 +182,29 @@ def read(path: str | os.PathLike[str]) -> tuple[Trajectory, dict[str, Any]]:
         max_energy_error=scalar_or_array(monitored["max_energy_error"], float),
         max_angular_momentum_error=scalar_or_array(monitored["max_angular_momentum_error"], float),
         interrupted=interrupted,
+        events=events,
     )
     return traj, meta
+
+
+def _events(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any], system: Any, batch: tuple[int, ...]) -> Any:
+    """The run's `kf.Events` (None when it watched for none), checked."""
+    from .events import Event, Events
+
+    records = meta.get("events")
+    if records is None:
+        return None
+    try:
+        kinds = tuple(Event.from_record(r) for r in records)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RunFileError(f"{path}: its metadata's events are not valid ({exc})") from None
+    t = arrays.get("events_t")
+    k = 0 if t is None else t.shape[0]
+    orbit = _array(path, arrays, "events_orbit", (k,), "iu")
+    event = _array(path, arrays, "events_event", (k,), "iu")
+    y = _array(path, arrays, "events_y", (k, system.dim), "f")
+    _array(path, arrays, "events_t", (k,), "f")
+    n = int(np.prod(batch, dtype=np.int64))
+    if k and (orbit.min() < 0 or orbit.max() >= n or event.min() < 0 or event.max() >= len(kinds)):
+        raise RunFileError(f"{path}: its events name orbits or kinds it does not have")
+    return Events(orbit.astype(np.int64), event.astype(np.int64), t, y, kinds, batch, system)
