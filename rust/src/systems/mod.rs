@@ -48,6 +48,8 @@ fault_table! {
     /// better resolved end (`SplitHamiltonian::energy_budget`): an unresolved passage
     /// near the centre, whose result is nonsense however regular it looks.
     EnergyJump => "energy-jump",
+    /// A terminal event: the orbit stopped where it met it.
+    Event => "event",
 }
 
 impl Fault {
