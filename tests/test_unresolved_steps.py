@@ -40,7 +40,7 @@ def _orbit(system: kf.System, e: float, tilt: float) -> np.ndarray:
     return np.concatenate([r, v])
 
 
-@pytest.mark.parametrize("method", [m for m in kf.Kepler(c=10.0).methods if m not in kf.simulation.TIME_TRANSFORMED_METHODS])
+@pytest.mark.parametrize("method", [m for m in kf.Kepler(c=10.0).methods if m not in kf.Kepler(c=10.0).time_transformed_methods])
 def test_a_captured_relativistic_orbit_never_ends_ok(method: str) -> None:
     # c = 10, e = 0.99: the relativistic term outweighs the centrifugal barrier at
     # pericentre and the orbit falls in, whatever the method makes of it. (A
