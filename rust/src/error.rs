@@ -8,12 +8,16 @@ pub enum Error {
     InvalidArgument(String),
     /// A checkpoint or serialized engine state that cannot be trusted.
     CorruptState(String),
+    /// An allocation the machine refused (the bindings raise MemoryError).
+    OutOfMemory(String),
 }
 
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Error::InvalidArgument(m) | Error::CorruptState(m) => f.write_str(m),
+            Error::InvalidArgument(m) | Error::CorruptState(m) | Error::OutOfMemory(m) => {
+                f.write_str(m)
+            }
         }
     }
 }
@@ -22,6 +26,19 @@ impl std::error::Error for Error {}
 
 pub(crate) fn invalid(msg: impl Into<String>) -> Error {
     Error::InvalidArgument(msg.into())
+}
+
+/// An empty vector with room for `len` values, or `OutOfMemory` naming `what`: every
+/// large allocation of the core goes through here, never through an aborting one.
+pub fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>, Error> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| {
+        Error::OutOfMemory(format!(
+            "{what}: cannot allocate {len} values of {} bytes",
+            std::mem::size_of::<T>()
+        ))
+    })?;
+    Ok(v)
 }
 
 /// `v` as Python's `repr(float)` writes it (`-1.0`, `1e-05`, `1e+300`, `nan`), so that a

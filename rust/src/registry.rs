@@ -4,7 +4,7 @@
 
 use std::fmt;
 
-use crate::engine::{build, Engine, Settings};
+use crate::engine::{build, engine_bytes, Engine, Settings};
 use crate::error::{invalid, python_float, Error};
 use crate::integrators::{self, compositions, Scheme, EXACT};
 use crate::lanes::Block;
@@ -208,6 +208,8 @@ pub trait Configured: Send + Sync {
         -> Result<Box<dyn Engine>, Error>;
     /// Energy `(n,)` and angular momentum `(n, 3)` of `n` public states.
     fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]);
+    /// Bytes the engine of the split holds for `n` states (`engine::engine_bytes`).
+    fn engine_bytes(&self, split: Split, n: usize) -> usize;
 }
 
 /// Every kick/drift method, in the order users see them.
@@ -256,6 +258,10 @@ impl<S: SplitHamiltonian<N>, const N: usize> Configured for KickDrift<S, N> {
 
     fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
         invariants_of(&self.0, y, energy, h)
+    }
+
+    fn engine_bytes(&self, _split: Split, n: usize) -> usize {
+        engine_bytes::<N>(n)
     }
 }
 
@@ -384,6 +390,12 @@ impl SystemSpec {
     /// Energy `(n,)` and angular momentum `(n, 3)` of `n` public states.
     pub fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
         self.configured.invariants(y, energy, h)
+    }
+
+    /// Bytes the engine of `method` holds for `n` states while it lives.
+    pub fn engine_bytes(&self, method: &str, n: usize) -> Result<usize, Error> {
+        let (split, _) = self.split_and_scheme(method)?;
+        Ok(self.configured.engine_bytes(split, n))
     }
 }
 

@@ -93,7 +93,7 @@ fn a_plunging_orbit_stops_alone_and_the_others_are_untouched() {
     let spec = kepler_with_collision_radius(1e-2);
     let mut e = spec.engine("leapfrog", 1e-4, true, false, &y).unwrap();
     e.advance(Advance::steps(20_000)).unwrap();
-    let status = e.statuses();
+    let status = e.statuses().unwrap();
     assert!(status[3].is_some(), "the plunging orbit must stop");
     let (_, step) = status[3].unwrap();
     assert!(
@@ -121,9 +121,9 @@ fn snapshot_and_restore_continue_bit_for_bit() {
     let mut a = kepler().engine("yoshida4", 0.01, true, true, &y).unwrap();
     a.advance(Advance::steps(300)).unwrap();
     let mut b = kepler().engine("yoshida4", 0.01, true, true, &y).unwrap();
-    b.restore(&a.snapshot()).unwrap();
+    b.restore(&a.snapshot().unwrap()).unwrap();
     a.advance(Advance::steps(200)).unwrap();
     b.advance(Advance::steps(200)).unwrap();
-    assert_eq!(a.snapshot(), b.snapshot());
-    assert!(b.restore(&a.snapshot()[1..]).is_err());
+    assert_eq!(a.snapshot().unwrap(), b.snapshot().unwrap());
+    assert!(b.restore(&a.snapshot().unwrap()[1..]).is_err());
 }

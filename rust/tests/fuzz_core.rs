@@ -257,7 +257,7 @@ fn exercise(run: Run) -> Result<(), String> {
     }
     let mut states = vec![0.0; n * dim];
     engine.states(&mut states);
-    let statuses = engine.statuses();
+    let statuses = engine.statuses().unwrap();
     if statuses.len() != n {
         return Err(format!("{} statuses for {n} orbits", statuses.len()));
     }
@@ -276,14 +276,14 @@ fn exercise(run: Run) -> Result<(), String> {
             }
         }
     }
-    if let Some((e, h)) = engine.monitor() {
+    if let Some((e, h)) = engine.monitor().unwrap() {
         if e.len() != n || h.len() != n {
             return Err("monitor of the wrong length".into());
         }
     }
     // Snapshot and restore: a round trip reproduces the engine; garbage is refused or
     // accepted, never a panic.
-    let snap = engine.snapshot();
+    let snap = engine.snapshot().unwrap();
     let mut again = spec
         .engine(&method, run.dt, run.compensated, run.monitor, &run.y)
         .map_err(|e| format!("second build failed: {e}"))?;

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use super::kernel::{export_states, BlockState, Monitor, SaveTarget, Stepper};
 use super::snapshot::{self, MonitorRecord, OrbitRecord};
 use super::{pool, simd, validate, Advance, Engine, OrbitStatus, Settings};
-use crate::error::Error;
+use crate::error::{try_with_capacity, Error};
 use crate::integrators::stepper::ScaledSplitting;
 use crate::integrators::Scheme;
 use crate::lanes::{Block, Compensated, Plain};
@@ -23,46 +23,43 @@ pub struct Batch<S: SplitHamiltonian<N>, const N: usize, const L: usize> {
 
 impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
     /// `y` holds `n` public states of `S::PUBLIC_DIM` values each, already validated.
-    pub fn new(system: S, settings: Settings, y: &[f64]) -> Self {
+    pub fn new(system: S, settings: Settings, y: &[f64]) -> Result<Self, Error> {
         let dim = S::PUBLIC_DIM;
-        let states: Vec<[f64; N]> = y
-            .chunks_exact(dim)
-            .map(|row| system.from_public(row))
-            .collect();
+        let n = y.len() / dim;
         let stepper = match &settings.scheme {
             Scheme::Splitting(s) => Stepper::Splitting(ScaledSplitting::new(s, settings.dt)),
             Scheme::Rk4 => Stepper::Rk4(settings.dt),
         };
-        let blocks = states
-            .chunks(L)
-            .map(|chunk| {
-                let block = Block::from_states(chunk);
-                BlockState {
-                    monitor: settings.monitor.then(|| Monitor::new(&system, &block)),
-                    block,
-                    stops: Vec::new(),
-                    lanes: chunk.len(),
-                }
-            })
-            .collect();
-        Batch {
+        let mut blocks = try_with_capacity(n.div_ceil(L), "engine")?;
+        // Block by block, so that no copy of the whole batch is held on the way.
+        blocks.extend(y.chunks(L * dim).map(|rows| {
+            let mut states = [[0.0; N]; L];
+            let lanes = rows.len() / dim;
+            for (state, row) in states.iter_mut().zip(rows.chunks_exact(dim)) {
+                *state = system.from_public(row);
+            }
+            let block = Block::from_states(&states[..lanes]);
+            BlockState {
+                monitor: settings.monitor.then(|| Monitor::new(&system, &block)),
+                block,
+                stops: Vec::new(),
+                lanes,
+            }
+        }));
+        Ok(Batch {
             system,
             settings,
             stepper,
-            n: states.len(),
+            n,
             blocks,
             steps_done: 0,
-        }
+        })
     }
 
     /// Every orbit's record, in batch order.
-    fn records(&self) -> impl ExactSizeIterator<Item = OrbitRecord<N>> + '_ {
-        let lanes = self
-            .blocks
-            .iter()
-            .flat_map(|bs| (0..bs.lanes).map(move |lane| (bs, lane)));
-        let records: Vec<_> = lanes
-            .map(|(bs, lane)| OrbitRecord {
+    fn records(&self) -> impl Iterator<Item = OrbitRecord<N>> + '_ {
+        self.blocks.iter().flat_map(|bs| {
+            (0..bs.lanes).map(move |lane| OrbitRecord {
                 state: bs.block.lane(lane),
                 comp: bs.block.lane_comp(lane),
                 stop: bs.stop(lane).copied(),
@@ -75,9 +72,14 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
                         max_dh: m.max_dh[lane],
                     }),
             })
-            .collect();
-        records.into_iter()
+        })
     }
+}
+
+/// Bytes of the blocks of a batch of `n` states.
+pub fn bytes<const N: usize, const L: usize>(n: usize) -> usize {
+    n.div_ceil(L)
+        .saturating_mul(std::mem::size_of::<BlockState<N, L>>())
 }
 
 impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S, N, L> {
@@ -153,20 +155,28 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         }
     }
 
-    fn statuses(&self) -> Vec<OrbitStatus> {
-        self.blocks
-            .iter()
-            .flat_map(|bs| (0..bs.lanes).map(|l| bs.stop(l).map(|s| (s.fault, s.step))))
-            .collect()
+    fn statuses(&self) -> Result<Vec<OrbitStatus>, Error> {
+        let mut v = try_with_capacity(self.n, "statuses")?;
+        v.extend(
+            self.blocks
+                .iter()
+                .flat_map(|bs| (0..bs.lanes).map(|l| bs.stop(l).map(|s| (s.fault, s.step)))),
+        );
+        Ok(v)
     }
 
-    fn monitor(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+    fn monitor(&self) -> Result<Option<(Vec<f64>, Vec<f64>)>, Error> {
         if !self.settings.monitor {
-            return None;
+            return Ok(None);
         }
-        let (mut de, mut dh) = (Vec::with_capacity(self.n), Vec::with_capacity(self.n));
+        let (mut de, mut dh) = (
+            try_with_capacity(self.n, "monitor")?,
+            try_with_capacity(self.n, "monitor")?,
+        );
         for bs in &self.blocks {
-            let m = bs.monitor.as_ref()?;
+            let Some(m) = bs.monitor.as_ref() else {
+                return Ok(None);
+            };
             for lane in 0..bs.lanes {
                 match bs.stop(lane) {
                     None => {
@@ -180,11 +190,11 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
                 }
             }
         }
-        Some((de, dh))
+        Ok(Some((de, dh)))
     }
 
-    fn snapshot(&self) -> Vec<f64> {
-        snapshot::encode(self.steps_done, self.records())
+    fn snapshot(&self) -> Result<Vec<f64>, Error> {
+        snapshot::encode(self.steps_done, self.n, self.records())
     }
 
     fn restore(&mut self, data: &[f64]) -> Result<(), Error> {

@@ -110,11 +110,12 @@ pub trait Engine: Send + Sync {
     fn advance(&mut self, request: Advance<'_>) -> Result<(), Error>;
     /// The current public states, `(n, dim)`.
     fn states(&self, out: &mut [f64]);
-    fn statuses(&self) -> Vec<OrbitStatus>;
+    fn statuses(&self) -> Result<Vec<OrbitStatus>, Error>;
     /// Per orbit (max relative energy error, max angular-momentum error), when monitored.
-    fn monitor(&self) -> Option<(Vec<f64>, Vec<f64>)>;
+    #[allow(clippy::type_complexity)]
+    fn monitor(&self) -> Result<Option<(Vec<f64>, Vec<f64>)>, Error>;
     /// Everything needed to resume bit for bit, as plain numbers (see `snapshot`).
-    fn snapshot(&self) -> Vec<f64>;
+    fn snapshot(&self) -> Result<Vec<f64>, Error>;
     /// Restores what `snapshot` gave (of an engine built with the same settings).
     fn restore(&mut self, data: &[f64]) -> Result<(), Error>;
 }
@@ -128,8 +129,23 @@ pub fn build<S: SplitHamiltonian<N>, const N: usize>(
     validate::states(&system, y)?;
     validate::dt(settings.dt)?;
     Ok(if y.len() == S::PUBLIC_DIM {
-        Box::new(Batch::<S, N, 1>::new(system, settings, y))
+        Box::new(Batch::<S, N, 1>::new(system, settings, y)?)
     } else {
-        Box::new(Batch::<S, N, LANES>::new(system, settings, y))
+        Box::new(Batch::<S, N, LANES>::new(system, settings, y)?)
     })
+}
+
+/// Bytes the engine `build` makes for `n` states of an `N`-slot system holds while it
+/// lives (its blocks; a snapshot takes `snapshot_bytes` more while it is taken).
+pub fn engine_bytes<const N: usize>(n: usize) -> usize {
+    if n == 1 {
+        batch::bytes::<N, 1>(n)
+    } else {
+        batch::bytes::<N, LANES>(n)
+    }
+}
+
+/// Bytes of the snapshot of `n` states of an `N`-slot system.
+pub fn snapshot_bytes<const N: usize>(n: usize) -> usize {
+    snapshot::len::<N>(n).saturating_mul(std::mem::size_of::<f64>())
 }

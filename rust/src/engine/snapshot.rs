@@ -11,7 +11,7 @@
 //! ```
 
 use super::kernel::Stop;
-use crate::error::Error;
+use crate::error::{try_with_capacity, Error};
 use crate::systems::Fault;
 
 /// The layout's version, the first value of every snapshot; restore refuses others.
@@ -110,22 +110,29 @@ fn fault_of_code(code: f64) -> Result<Fault, Error> {
         .ok_or_else(|| Error::CorruptState(format!("engine state: unknown stop code {code}")))
 }
 
-/// The snapshot of an engine that has taken `steps_done` steps.
+/// Values in the snapshot of `n` orbits.
+pub fn len<const N: usize>(n: usize) -> usize {
+    n.saturating_mul(OrbitRecord::<N>::LEN)
+        .saturating_add(HEADER)
+}
+
+/// The snapshot of an engine of `n` orbits that has taken `steps_done` steps.
 pub fn encode<const N: usize>(
     steps_done: u64,
-    records: impl ExactSizeIterator<Item = OrbitRecord<N>>,
-) -> Vec<f64> {
-    let mut v = Vec::with_capacity(HEADER + records.len() * OrbitRecord::<N>::LEN);
+    n: usize,
+    records: impl Iterator<Item = OrbitRecord<N>>,
+) -> Result<Vec<f64>, Error> {
+    let mut v = try_with_capacity(len::<N>(n), "snapshot")?;
     v.extend([SNAPSHOT_VERSION, f64::from_bits(steps_done)]);
     for r in records {
         r.write(&mut v);
     }
-    v
+    Ok(v)
 }
 
 /// The step count and the `n` records of a snapshot, or why it cannot be trusted.
 pub fn decode<const N: usize>(data: &[f64], n: usize) -> Result<(u64, Vec<OrbitRecord<N>>), Error> {
-    let expected = HEADER + n * OrbitRecord::<N>::LEN;
+    let expected = len::<N>(n);
     if data.first() != Some(&SNAPSHOT_VERSION) {
         return Err(Error::CorruptState(format!(
             "engine state: not a snapshot of layout version {SNAPSHOT_VERSION} (first value {:?})",
@@ -138,10 +145,10 @@ pub fn decode<const N: usize>(data: &[f64], n: usize) -> Result<(u64, Vec<OrbitR
             data.len()
         )));
     }
-    let records = data[HEADER..]
-        .chunks_exact(OrbitRecord::<N>::LEN)
-        .map(OrbitRecord::read)
-        .collect::<Result<_, _>>()?;
+    let mut records = try_with_capacity(n, "snapshot")?;
+    for r in data[HEADER..].chunks_exact(OrbitRecord::<N>::LEN) {
+        records.push(OrbitRecord::read(r)?);
+    }
     Ok((data[1].to_bits(), records))
 }
 
@@ -173,7 +180,7 @@ mod tests {
     #[test]
     fn records_round_trip_and_other_versions_are_refused() {
         let records = [record(false), record(true)];
-        let data = encode(u64::MAX - 3, records.iter().copied());
+        let data = encode(u64::MAX - 3, 2, records.iter().copied()).unwrap();
         assert_eq!(data.len(), 2 + 2 * OrbitRecord::<2>::LEN);
         let (steps, back) = decode::<2>(&data, 2).unwrap();
         assert_eq!((steps, &back[..]), (u64::MAX - 3, &records[..]));

@@ -7,12 +7,12 @@ use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArrayDyn,
     PyUntypedArrayMethods,
 };
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::engine::{self, Advance, Engine};
-use crate::error::Error;
+use crate::error::{try_with_capacity, Error};
 use crate::registry::{self, SystemSpec};
 
 /// Parameters as Python passes them, by name; None leaves an optional one out.
@@ -22,6 +22,7 @@ fn to_py_err(e: Error) -> PyErr {
     match e {
         Error::InvalidArgument(m) => PyValueError::new_err(m),
         Error::CorruptState(m) => PyValueError::new_err(m),
+        Error::OutOfMemory(m) => PyMemoryError::new_err(m),
     }
 }
 
@@ -33,7 +34,7 @@ fn zeroed(len: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
             v.resize(len, 0.0);
             Ok(v)
         }
-        _ => Err(pyo3::exceptions::PyMemoryError::new_err(format!(
+        _ => Err(PyMemoryError::new_err(format!(
             "{what}: cannot allocate the output ({len:?} values)"
         ))),
     }
@@ -130,7 +131,10 @@ impl PyEngine {
 
     /// The current states, `(n, dim)`.
     fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let mut v = vec![0.0; self.inner.len() * self.inner.public_dim()];
+        let mut v = zeroed(
+            self.inner.len().checked_mul(self.inner.public_dim()),
+            "states",
+        )?;
         self.inner.states(&mut v);
         PyArray1::from_vec(py, v).reshape([self.inner.len(), self.inner.public_dim()])
     }
@@ -140,28 +144,35 @@ impl PyEngine {
     fn statuses<'py>(
         &self,
         py: Python<'py>,
-    ) -> (Bound<'py, PyArray1<u8>>, Bound<'py, PyArray1<u64>>) {
+    ) -> PyResult<(Bound<'py, PyArray1<u8>>, Bound<'py, PyArray1<u64>>)> {
         let done = self.inner.steps_done();
-        let (codes, steps): (Vec<u8>, Vec<u64>) = self
-            .inner
-            .statuses()
-            .into_iter()
-            .map(|s| s.map_or((0, done), |(f, step)| (f.code(), step)))
-            .unzip();
-        (PyArray1::from_vec(py, codes), PyArray1::from_vec(py, steps))
+        let statuses = self.inner.statuses().map_err(to_py_err)?;
+        let mut codes = try_with_capacity(statuses.len(), "statuses").map_err(to_py_err)?;
+        let mut steps = try_with_capacity(statuses.len(), "statuses").map_err(to_py_err)?;
+        for s in statuses {
+            let (code, step) = s.map_or((0, done), |(f, step)| (f.code(), step));
+            codes.push(code);
+            steps.push(step);
+        }
+        Ok((PyArray1::from_vec(py, codes), PyArray1::from_vec(py, steps)))
     }
     /// Per orbit running maxima `(energy, angular momentum)`, or None when unmonitored.
     fn monitor<'py>(
         &self,
         py: Python<'py>,
-    ) -> Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
-        self.inner
+    ) -> PyResult<Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)>> {
+        Ok(self
+            .inner
             .monitor()
-            .map(|(e, h)| (PyArray1::from_vec(py, e), PyArray1::from_vec(py, h)))
+            .map_err(to_py_err)?
+            .map(|(e, h)| (PyArray1::from_vec(py, e), PyArray1::from_vec(py, h))))
     }
 
-    fn snapshot<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.snapshot())
+    fn snapshot<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(PyArray1::from_vec(
+            py,
+            self.inner.snapshot().map_err(to_py_err)?,
+        ))
     }
 
     fn restore(&mut self, data: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
@@ -188,7 +199,10 @@ fn invariants<'py>(
         )));
     }
     let ys = contiguous(y.as_slice(), "y")?;
-    let (mut e, mut h) = (vec![0.0; n], vec![0.0; 3 * n]);
+    let (mut e, mut h) = (
+        zeroed(Some(n), "invariants")?,
+        zeroed(n.checked_mul(3), "invariants")?,
+    );
     py.detach(|| spec.invariants(ys, &mut e, &mut h));
     Ok((
         PyArray1::from_vec(py, e),
@@ -267,6 +281,15 @@ fn system_table(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(table)
 }
 
+/// Bytes the engine of `method` holds for `n` states of the system while it lives
+/// (inputs and outputs are the caller's; a snapshot takes `snapshot` bytes more).
+#[pyfunction]
+fn engine_bytes(system: &str, params: Params, method: &str, n: usize) -> PyResult<usize> {
+    spec(system, params)?
+        .engine_bytes(method, n)
+        .map_err(to_py_err)
+}
+
 /// The vector instruction set the kernels run with on this CPU.
 #[pyfunction]
 fn simd_level() -> &'static str {
@@ -283,6 +306,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(invariants, m)?)?;
     m.add_function(wrap_pyfunction!(methods, m)?)?;
     m.add_function(wrap_pyfunction!(check_params, m)?)?;
+    m.add_function(wrap_pyfunction!(engine_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(system_table, m)?)?;
     m.add_function(wrap_pyfunction!(propagate_kepler, m)?)?;
     m.add_function(wrap_pyfunction!(simd_level, m)?)?;

@@ -22,7 +22,7 @@ use std::ops::Deref;
 use nalgebra::Vector3;
 
 use super::{separation_fault, Fault, SplitHamiltonian};
-use crate::engine::{build, Engine, Settings};
+use crate::engine::{build, engine_bytes, Engine, Settings};
 use crate::error::Error;
 use crate::integrators::Scheme;
 use crate::lanes::Lanes;
@@ -64,6 +64,16 @@ impl Configured for KeplerParams {
             (Split::KineticPotential, Some(_)) => build(KeplerRelativistic(*self), settings, y),
             (Split::KeplerPerturbation, _) => build(KeplerWisdomHolman(*self), settings, y),
             (Split::LogH, _) => build(KeplerLogH(*self), settings, y),
+        }
+    }
+
+    fn engine_bytes(&self, split: Split, n: usize) -> usize {
+        match (split, self.c) {
+            (Split::KineticPotential, None) => engine_bytes::<6>(n),
+            (Split::KineticPotential, Some(_)) | (Split::KeplerPerturbation, _) => {
+                engine_bytes::<7>(n)
+            }
+            (Split::LogH, _) => engine_bytes::<9>(n),
         }
     }
 
