@@ -23,8 +23,8 @@
 //!   each a product or a sum of like-signed terms, so nothing cancels; no libm call.
 //!   This covers `|beta| s² <= 40`: every bound drift of at most half a period
 //!   (`|E - E0| <= pi + 2e`) and hyperbolic arcs up to `|H - H0| ~ 6.3`.
-//! * Guess: the 5th-order series reversion of Kepler's equation on a short arc, else
-//!   `universal`'s regime starters (Danby's in the eccentric or hyperbolic anomaly, the
+//! * Guess: the 5th-order series reversion of Kepler's equation up to a mean-anomaly
+//!   travel of a radian, else `universal`'s regime starters (Danby's in the eccentric or hyperbolic anomaly, the
 //!   parabolic cubic). A warm start from the lane's previous solution was measured and
 //!   dropped: the anomaly a drift spans changes at first order along an eccentric orbit,
 //!   so the last solution is a worse guess than the starters, which use the whole state
@@ -55,6 +55,10 @@ pub const MAX_ITER: u32 = 8;
 /// The largest `|beta| s²` the duplications reach: the series at `z/16` stays in its range.
 const Z_MAX: f64 = 40.0;
 const Z_SERIES: f64 = 2.5;
+/// The mean-anomaly travel up to which the series reversion is the guess of an ellipse
+/// with e² below `SERIES_E2` (near-parabolic arcs of small travel can still be long).
+const SERIES_TRAVEL: f64 = 1.0;
+const SERIES_E2: f64 = 0.998;
 /// The scale window in which no intermediate can under- or overflow (checked per lane).
 const SCALE_MIN: f64 = 1e-100;
 const SCALE_MAX: f64 = 1e100;
@@ -219,13 +223,22 @@ pub fn kepler_flow_times<const L: usize>(
             && (beta[l] <= 0.0 || travel[l] <= 1.01 * PI);
     }
 
-    // Guesses: a short arc's series, else the regime starters.
+    // Guesses: the series, up to a mean-anomaly travel of a radian on an ellipse not
+    // near-parabolic, else the regime starters. Beyond its range of accuracy the series (clamped into the bracket) still
+    // leaves fewer corrections than the starters up to about a radian (measured, mean
+    // corrections at e in [0, 0.7], dt = P/10: 1.86 vs 2.08; at e in [0.9, 0.99]: 2.32 vs
+    // 2.53), and needs no scalar arctangent and logarithm per lane; at P/2 it does not
+    // (2.89 vs 2.52).
     let mut s = [0.0; L];
     let mut long = [false; L];
     for l in 0..L {
         let (series, short) = series_guess(r0[l], eta[l], zeta[l], beta[l], h[l]);
         s[l] = series;
-        long[l] = active[l] && !short;
+        // e² = (e cos E0)² + (e sin E0)² = (1 - r0 beta/gm)² + beta (eta/gm)²
+        let e_cos = 1.0 - r0[l] * beta[l] / gm;
+        let e2 = e_cos * e_cos + beta[l] * (eta[l] / gm) * (eta[l] / gm);
+        let series_will_do = beta[l] > 0.0 && travel[l] <= SERIES_TRAVEL && e2 < SERIES_E2;
+        long[l] = active[l] && !short && !series_will_do;
     }
     if long.iter().any(|&c| c) {
         for l in 0..L {
