@@ -33,11 +33,12 @@ COVERED = {
     "Simulation", "integrate", "elements", "propagate_kepler", "kepler_period",
     "orbit_radius", "areal_velocity", "pendulum_period", "small_angle_period",
     "conical_pendulum", "resume", "state_from_elements", "open",
+    "Event",  # its bad specifications: tests/test_events.py
 }
 #: Public names that take no user input of their own.
 NO_INPUT = {
     "System", "Trajectory", "Elements", "ConicalPendulum", "CheckpointError", "CheckpointBusyError", "simd_level",
-    "__version__",
+    "__version__", "Events",
 }
 
 
