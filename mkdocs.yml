@@ -17,6 +17,7 @@ nav:
   - Home: index.md
   - The systems: systems.md
   - Long horizons: long_horizon.md
+  - Events: events.md
   - Events and chosen times: events.md
   - Public interface: api.md
   - Command line: cli.md
