@@ -62,7 +62,8 @@ def test_the_store_holds_what_the_in_memory_run_returns(
     if save_every == 1:
         assert traj.y.chunks[-2] < traj.y.shape[-2], "the run crossed several windows"
     if not lone and method == "yoshida4":
-        assert list(traj.status) == ["ok", "ok", "ok", "collision"]
+        # The plunge from rest stops (how it is named is the core's business); the rest run on.
+        assert list(traj.status[:3]) == ["ok", "ok", "ok"] and traj.status[3] != "ok"
 
 
 def test_dask_reads_the_store(tmp_path: Path) -> None:
