@@ -21,7 +21,7 @@ from keplerfast import cli, store
 from keplerfast.checkpoint import read_file
 
 Y = np.array([kf.state_from_elements(1.0, 1.0, e, 0.3, 0.2, 0.1, 0.5) for e in (0.0, 0.5, 0.9)])
-#: A batch with an orbit that falls into the centre and stops ("collision").
+#: A batch with an orbit that falls into the centre and stops.
 BATCH = np.concatenate([Y, [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]]])
 
 
