@@ -22,8 +22,16 @@ ORDERS = [
     ("kahanli6", 6, 100),
     ("kahanli8", 8, 50),
     ("mclachlan8", 8, 50),
+    ("blanesmoan6a", 6, 50),
+    ("chin4", 4, 200),
+    ("omelyan6", 6, 50),
+    ("omelyan8", 8, 50),
     ("rk4", 4, 200),
 ]
+
+# The force-gradient methods evaluate a gradient each system writes for itself: their
+# order is measured on the pendulums too. (method, order, steps over the span)
+FORCE_GRADIENT_ORDERS = [("chin4", 4, 200), ("omelyan6", 6, 100), ("omelyan8", 8, 100)]
 
 # Methods whose order is measured in their own test module (name: module).
 ORDER_TESTED_ELSEWHERE: set[str] = {
@@ -70,3 +78,34 @@ def test_every_method_of_kepler_has_its_order_checked() -> None:
     # A method joins the list only with a row in ORDERS (or its own order test).
     unchecked = set(kf.Kepler().methods) - {m for m, _, _ in ORDERS} - ORDER_TESTED_ELSEWHERE
     assert not unchecked, f"methods without an order-of-convergence test: {sorted(unchecked)}"
+
+
+def _pendulum_error(system: kf.System, y0: np.ndarray, method: str, span: float, n: int, exact: np.ndarray) -> float:
+    final = kf.integrate(system, y0, span / n, n, method=method).final
+    return float(np.max(np.abs(final - exact)))
+
+
+@pytest.mark.parametrize("method,order,steps", FORCE_GRADIENT_ORDERS)
+@pytest.mark.parametrize(
+    "system,y0",
+    [
+        (kf.SimplePendulum(length=1.3, g=9.81), np.array([2.6, 0.4])),
+        (kf.SphericalPendulum(length=0.8, g=9.81), np.array([2.0, 0.3, 0.5, 1.7])),
+    ],
+    ids=["simple", "spherical"],
+)
+def test_force_gradient_order_on_the_pendulums(system, y0, method: str, order: int, steps: int) -> None:
+    # Two periods of a large swing, against kahanli8 at a step far below both runs'.
+    span = 2.0 * 2.0 * np.pi * np.sqrt(system.length / system.g)
+    exact = kf.integrate(system, y0, span / 20_000, 20_000, method="kahanli8").final
+    e1 = _pendulum_error(system, y0, method, span, steps, exact)
+    e2 = _pendulum_error(system, y0, method, span, 2 * steps, exact)
+    assert np.log2(e1 / e2) == pytest.approx(order, abs=0.4)
+
+
+def test_force_gradient_methods_are_offered_where_the_gradient_is_written() -> None:
+    fg = {m for m, _, _ in FORCE_GRADIENT_ORDERS}
+    for system in (kf.Kepler(), kf.SimplePendulum(), kf.SphericalPendulum()):
+        assert fg <= set(system.methods), system
+    for system in (kf.RadialKepler(), kf.TwoBody(1.0, 1.0), kf.Kepler(c=30.0)):
+        assert not fg & set(system.methods), system

@@ -123,9 +123,25 @@ impl SystemSpec {
     }
 
     pub fn methods(&self) -> Vec<&'static str> {
-        let mut names = integrators::method_names();
+        let mut names = integrators::method_names(self.has_force_gradient());
         names.extend(self.kepler_split_methods().iter().map(|(_, s)| s.name));
         names
+    }
+
+    /// Whether the system's kick has the force gradient the force-gradient methods use.
+    fn has_force_gradient(&self) -> bool {
+        match self {
+            SystemSpec::Kepler(_) => <Kepler as SplitHamiltonian<6>>::FORCE_GRADIENT,
+            SystemSpec::KeplerRelativistic(_) => {
+                <KeplerRelativistic as SplitHamiltonian<7>>::FORCE_GRADIENT
+            }
+            SystemSpec::SimplePendulum(_) => <SimplePendulum as SplitHamiltonian<2>>::FORCE_GRADIENT,
+            SystemSpec::SphericalPendulum(_) => {
+                <SphericalPendulum as SplitHamiltonian<7>>::FORCE_GRADIENT
+            }
+            SystemSpec::RadialKepler(_) => <RadialKepler as SplitHamiltonian<4>>::FORCE_GRADIENT,
+            SystemSpec::TwoBody(_) => <TwoBody as SplitHamiltonian<12>>::FORCE_GRADIENT,
+        }
     }
 
     /// (gm, c, collision_radius) of the Kepler systems, which have splits of their own.
@@ -156,7 +172,7 @@ impl SystemSpec {
 
     /// The split a method integrates, and its scheme.
     fn split_and_scheme(&self, method: &str) -> Result<(Split, Scheme), Error> {
-        if let Ok(scheme) = integrators::scheme(method) {
+        if let Ok(scheme) = integrators::scheme(method, self.has_force_gradient()) {
             return Ok((Split::KineticPotential, scheme));
         }
         self.kepler_split_methods()

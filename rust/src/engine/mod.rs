@@ -367,6 +367,12 @@ pub fn build<S: SplitHamiltonian<N>, const N: usize>(
             &y[i * dim..(i + 1) * dim]
         )));
     }
+    if settings.scheme.uses_force_gradient() && !S::FORCE_GRADIENT {
+        return Err(invalid(format!(
+            "method: {} needs the force gradient, which this system does not provide",
+            settings.scheme.name()
+        )));
+    }
     if !settings.dt.is_finite() || settings.dt == 0.0 {
         return Err(invalid(format!(
             "dt: must be finite and non-zero, got {}",

@@ -126,6 +126,7 @@ fn symmetric_splitting(name: &'static str, order: u32, kicks: &[f64], drifts: &[
         order,
         kicks: kick_seq,
         drifts: drift_seq,
+        gradients: Vec::new(),
     }
 }
 
@@ -167,6 +168,164 @@ fn blanes_moan6() -> Splitting {
     )
 }
 
+/// Blanes & Moan 2002, Table 3, SRKN₁₄ᵃ: order 6 with 14 force evaluations; it starts
+/// and ends with a drift (the first and last kicks are zero).
+fn blanes_moan6a() -> Splitting {
+    symmetric_splitting(
+        "blanesmoan6a",
+        6,
+        &[
+            0.0,
+            0.091_719_152_624_461_65,
+            0.183_983_170_005_006,
+            -0.056_534_365_832_888_27,
+            0.004_914_688_774_712_854,
+            0.143_761_127_168_358,
+            0.328_567_693_746_804,
+        ],
+        &[
+            0.037_859_319_840_611_6,
+            0.102_635_633_102_435,
+            -0.025_867_888_266_558_7,
+            0.314_241_403_071_447,
+            -0.130_144_459_517_415,
+            0.106_417_700_369_543,
+            -0.008_794_243_128_510_58,
+        ],
+    )
+}
+
+/// One operation of a step, as force-gradient papers print their sequences.
+#[derive(Clone, Copy)]
+enum Op {
+    Drift(f64),
+    Kick(f64),
+    /// A kick of the modified potential: weight of V, weight of h²|∇V|².
+    GradientKick(f64, f64),
+}
+
+/// A splitting from its full sequence of operations (neighbouring kicks merge).
+fn from_ops(name: &'static str, order: u32, ops: &[Op]) -> Splitting {
+    let (mut kicks, mut drifts, mut gradients) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut kick, mut gradient) = (0.0, 0.0);
+    for op in ops {
+        match *op {
+            Op::Kick(a) => kick += a,
+            Op::GradientKick(a, c) => {
+                kick += a;
+                gradient += c;
+            }
+            Op::Drift(b) => {
+                kicks.push(kick);
+                gradients.push(gradient);
+                drifts.push(b);
+                (kick, gradient) = (0.0, 0.0);
+            }
+        }
+    }
+    kicks.push(kick);
+    gradients.push(gradient);
+    Splitting {
+        name,
+        order,
+        kicks,
+        drifts,
+        gradients,
+    }
+}
+
+/// The palindrome of a first half that ends just before the middle operation.
+fn palindrome(half: &[Op], middle: Op) -> Vec<Op> {
+    let mut ops = half.to_vec();
+    ops.push(middle);
+    ops.extend(half.iter().rev());
+    ops
+}
+
+/// Chin 1997 (Phys. Lett. A 226, 344), algorithm C, the force-gradient method that is
+/// also Omelyan, Mryglod & Folk 2003 (Comput. Phys. Commun. 151, 272), eq. 29: order 4
+/// with 2 force and 1 gradient evaluations; V(1/6) T(1/2) Ṽ T(1/2) V(1/6), where Ṽ is
+/// the kick of 2/3 V + 1/72 h²{V,{T,V}} (Chin's 2/3 (V + h²/48 [V,[T,V]])).
+fn chin4() -> Splitting {
+    use Op::*;
+    from_ops(
+        "chin4",
+        4,
+        &palindrome(
+            &[Kick(1.0 / 6.0), Drift(0.5)],
+            GradientKick(2.0 / 3.0, 1.0 / 72.0),
+        ),
+    )
+}
+
+/// Omelyan, Mryglod & Folk 2003 (Comput. Phys. Commun. 151, 272), the sixth-order
+/// force-gradient algorithm of velocity type with 5 force and 4 gradient evaluations,
+/// whose coefficients have closed forms (in s = √5, t = √(50 + 22√5)).
+fn omelyan6() -> Splitting {
+    use Op::*;
+    let s = 5f64.sqrt();
+    let t = (50.0 + 22.0 * s).sqrt();
+    let rho = (1.0 + 1.0 / s) / 2.0;
+    let theta = -1.0 / s;
+    let vartheta = 1.0 / 12.0;
+    let lambda = 5.0 / 12.0 - t / 24.0;
+    let xi = (15.0 + 5.0 * s) / 1152.0 - t * (1.0 / 2880.0 + s / 1152.0);
+    let chi = -(11.0 + 5.0 * s) / 1152.0 + t * (1.0 / 2880.0 + s / 1152.0);
+    let inner = 0.5 - (lambda + vartheta);
+    from_ops(
+        "omelyan6",
+        6,
+        &palindrome(
+            &[
+                Kick(vartheta),
+                Drift(rho),
+                GradientKick(lambda, xi),
+                Drift(theta),
+                GradientKick(inner, chi),
+            ],
+            Drift(1.0 - 2.0 * (theta + rho)),
+        ),
+    )
+}
+
+/// Omelyan, Mryglod & Folk 2002 (Comput. Phys. Commun. 146, 188), eq. 53: order 8,
+/// position type, 11 force and 11 gradient evaluations.
+fn omelyan8() -> Splitting {
+    use Op::*;
+    let a = [
+        4.100_967_473_880_111_192_878_469_300_508_0e-1,
+        -3.412_334_575_605_278_048_910_169_737_849_9e-1,
+        2.564_471_402_106_815_049_236_176_163_174_3e-1,
+        2.776_527_397_581_243_839_410_047_624_264_1e-1,
+        -5.692_626_686_975_377_390_293_965_732_115_9e-1,
+        4.662_994_989_012_485_357_679_442_382_019_4e-1,
+    ];
+    let b = [
+        4.824_930_981_741_495_291_269_584_266_478_5e-3,
+        1.749_239_486_109_037_560_341_900_137_420_7e-1,
+        2.930_436_637_095_706_616_436_454_620_428_8e-1,
+        4.744_894_016_845_977_028_423_813_648_251_1e-2,
+        -1.529_986_341_174_397_449_921_965_232_047_7e-3,
+        -3.742_299_425_900_257_160_684_246_260_379_1e-2,
+    ];
+    let c = [
+        1.474_393_690_779_752_836_471_724_476_073_6e-4,
+        2.328_845_053_193_254_535_719_496_760_015_5e-4,
+        6.164_865_963_553_596_249_770_561_988_475_2e-3,
+        -1.230_751_686_083_124_071_673_201_696_003_4e-2,
+        -7.329_664_855_912_638_538_701_716_164_379_8e-5,
+        1.529_586_099_452_374_473_199_329_384_700_1e-2,
+    ];
+    let mut half = Vec::new();
+    for i in 0..5 {
+        half.push(Drift(a[i]));
+        half.push(GradientKick(b[i], c[i]));
+    }
+    half.push(Drift(a[5]));
+    // T(a₀) Ṽ(b₀, c₀) … T(a₅) Ṽ(b₅, c₅) T(a₅) … Ṽ(b₀, c₀) T(a₀): 12 drifts, 11 kicks.
+    from_ops("omelyan8", 8, &palindrome(&half, GradientKick(b[5], c[5])))
+}
+
 /// All splittings, in the order the method list shows them.
 pub fn splittings() -> Vec<Splitting> {
     vec![
@@ -179,6 +338,10 @@ pub fn splittings() -> Vec<Splitting> {
         kahan_li6(),
         kahan_li8(),
         mclachlan8(),
+        blanes_moan6a(),
+        chin4(),
+        omelyan6(),
+        omelyan8(),
     ]
 }
 
@@ -194,6 +357,7 @@ pub fn kepler_splittings() -> Vec<Splitting> {
             order: super::EXACT,
             kicks: vec![0.0, 0.0],
             drifts: vec![1.0],
+            gradients: Vec::new(),
         },
         Splitting::from_leapfrog_weights("wh", 2, &[1.0]),
         Splitting {
@@ -243,6 +407,16 @@ mod tests {
             );
             assert!(
                 d.iter().zip(d.iter().rev()).all(|(x, y)| x == y),
+                "{}",
+                s.name
+            );
+            let g = &s.gradients;
+            assert!(g.is_empty() || g.len() == k.len(), "{}", s.name);
+            assert!(g.iter().eq(g.iter().rev()), "{}", s.name);
+            // The kicks at a step's ends share their rate with the neighbouring step,
+            // which carries no gradient.
+            assert!(
+                g.is_empty() || (g[0] == 0.0 && g[k.len() - 1] == 0.0),
                 "{}",
                 s.name
             );

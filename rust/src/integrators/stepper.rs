@@ -4,24 +4,43 @@ use super::Splitting;
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 use crate::systems::SplitHamiltonian;
 
-/// A splitting's coefficients multiplied by the step, computed once per run.
+/// A splitting's coefficients multiplied by the step (the gradient ones by its cube),
+/// computed once per run.
 #[derive(Clone, Debug)]
 pub struct ScaledSplitting {
     kicks: Vec<f64>,
     drifts: Vec<f64>,
+    /// Per kick, zero for a plain one; empty for a splitting without force gradients.
+    gradients: Vec<f64>,
+    /// The step starts and ends with a drift: no kick at either end, so no rate is
+    /// carried from one step to the next.
+    drift_ends: bool,
 }
 
 impl ScaledSplitting {
     pub fn new(s: &Splitting, h: f64) -> Self {
+        let m = s.drifts.len();
         ScaledSplitting {
             kicks: s.kicks.iter().map(|a| a * h).collect(),
             drifts: s.drifts.iter().map(|b| b * h).collect(),
+            gradients: if s.uses_force_gradient() {
+                s.gradients.iter().map(|c| c * (h * h * h)).collect()
+            } else {
+                Vec::new()
+            },
+            drift_ends: s.kicks[0] == 0.0 && s.kicks[m] == 0.0,
         }
+    }
+
+    /// Whether the rate at a step's start is used (the engine evaluates it up front).
+    pub fn carries_rate(&self) -> bool {
+        !self.drift_ends
     }
 }
 
 /// One step of a splitting. On entry `rate` holds the kick rate at the current
-/// coordinates; on exit it holds the rate at the new ones, ready for the next step.
+/// coordinates (unless the step starts with a drift); on exit it holds the rate at the
+/// new ones, ready for the next step.
 #[inline(always)]
 pub fn splitting_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
@@ -29,14 +48,35 @@ pub fn splitting_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L
     b: &mut Block<N, L>,
     rate: &mut [Lanes<L>; N],
 ) {
-    // kick drift | rate kick drift | … | rate kick: each group one pass where the system
-    // fuses it, so a leapfrog step reads and writes the block twice, not four times.
     let m = c.drifts.len();
-    sys.kick_drift::<U, L>(b, rate, c.kicks[0], c.drifts[0]);
-    for i in 1..m {
-        sys.rate_kick_drift::<U, L>(b, rate, c.kicks[i], Some(c.drifts[i]));
+    if c.gradients.is_empty() && !c.drift_ends {
+        // kick drift rate | kick drift rate | … | kick drift rate kick: one pass over the
+        // lanes per force evaluation where the system fuses it, so that the additions
+        // (four per update when compensated) overlap the square root and the division.
+        for i in 0..m - 1 {
+            sys.kick_drift_rate::<U, L>(b, rate, c.kicks[i], c.drifts[i], None);
+        }
+        sys.kick_drift_rate::<U, L>(b, rate, c.kicks[m - 1], c.drifts[m - 1], Some(c.kicks[m]));
+        return;
     }
-    sys.rate_kick_drift::<U, L>(b, rate, c.kicks[m], None);
+    // kick drift | rate kick drift | … | rate kick, a force-gradient kick computing its
+    // gradient with its rate; a step that starts with a drift carries no rate in.
+    if c.drift_ends {
+        sys.drift::<U, L>(b, c.drifts[0]);
+    } else {
+        sys.kick_drift::<U, L>(b, rate, c.kicks[0], c.drifts[0]);
+    }
+    for i in 1..m {
+        match c.gradients.get(i) {
+            Some(&g) if g != 0.0 => {
+                sys.rate_gradient_kick_drift::<U, L>(b, rate, c.kicks[i], g, Some(c.drifts[i]))
+            }
+            _ => sys.rate_kick_drift::<U, L>(b, rate, c.kicks[i], Some(c.drifts[i])),
+        }
+    }
+    if !c.drift_ends {
+        sys.rate_kick_drift::<U, L>(b, rate, c.kicks[m], None);
+    }
 }
 
 /// One classical Runge–Kutta step; the final combination goes through the update policy.
@@ -73,3 +113,4 @@ pub fn rk4_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usiz
         add_scaled::<U, N, L>(b, j, h, &inc);
     }
 }
+

@@ -79,6 +79,37 @@ impl SplitHamiltonian<6> for Kepler {
     }
 
     #[inline(always)]
+    fn kick_drift_rate<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<6, L>,
+        rate: &mut [Lanes<L>; 6],
+        h_kick: f64,
+        h_drift: f64,
+        h_last: Option<f64>,
+    ) {
+        let (r, v) = b.s.split_at_mut(3);
+        let (cr, cv) = b.comp.split_at_mut(3);
+        let (last, h) = (h_last.is_some(), h_last.unwrap_or(0.0));
+        for l in 0..L {
+            for i in 0..3 {
+                U::add(&mut v[i][l], &mut cv[i][l], h_kick * rate[3 + i][l]);
+                U::add(&mut r[i][l], &mut cr[i][l], h_drift * v[i][l]);
+            }
+            let r2 = r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l];
+            b.closest[l] = b.closest[l].min(r2);
+            let k = -self.gm / (r2 * r2.sqrt());
+            for i in 0..3 {
+                rate[3 + i][l] = k * r[i][l];
+            }
+            if last {
+                for i in 0..3 {
+                    U::add(&mut v[i][l], &mut cv[i][l], h * rate[3 + i][l]);
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
     fn rate_kick_drift<U: Update, const L: usize>(
         &self,
         b: &mut Block<6, L>,
@@ -97,6 +128,56 @@ impl SplitHamiltonian<6> for Kepler {
             for i in 0..3 {
                 rate[3 + i][l] = k * r[i][l];
                 U::add(&mut v[i][l], &mut cv[i][l], h_kick * rate[3 + i][l]);
+            }
+            if drifting {
+                for i in 0..3 {
+                    U::add(&mut r[i][l], &mut cr[i][l], h * v[i][l]);
+                }
+            }
+        }
+    }
+
+    const FORCE_GRADIENT: bool = true;
+
+    /// |F|² = GM²/r⁴, so G = ∇|F|² = −4 GM² r/r⁶ = −4k F with k = −GM/r³.
+    #[inline(always)]
+    fn force_gradient<const L: usize>(
+        &self,
+        b: &Block<6, L>,
+        rate: &[Lanes<L>; 6],
+        grad: &mut [Lanes<L>; 6],
+    ) {
+        let s = &b.s;
+        for l in 0..L {
+            let r2 = s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l];
+            let k4 = -4.0 * (-self.gm / (r2 * r2.sqrt()));
+            for i in 3..6 {
+                grad[i][l] = k4 * rate[i][l];
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn rate_gradient_kick_drift<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<6, L>,
+        rate: &mut [Lanes<L>; 6],
+        h_kick: f64,
+        h_grad: f64,
+        h_drift: Option<f64>,
+    ) {
+        let (r, v) = b.s.split_at_mut(3);
+        let (cr, cv) = b.comp.split_at_mut(3);
+        let (drifting, h) = (h_drift.is_some(), h_drift.unwrap_or(0.0));
+        for l in 0..L {
+            let r2 = r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l];
+            b.closest[l] = b.closest[l].min(r2);
+            let k = -self.gm / (r2 * r2.sqrt());
+            let k4 = -4.0 * k;
+            for i in 0..3 {
+                let f = k * r[i][l];
+                rate[3 + i][l] = f;
+                U::add(&mut v[i][l], &mut cv[i][l], h_kick * f + h_grad * (k4 * f));
             }
             if drifting {
                 for i in 0..3 {
@@ -223,6 +304,15 @@ mod tests {
         fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {
             self.0.fault(s, closest)
         }
+        const FORCE_GRADIENT: bool = true;
+        fn force_gradient<const L: usize>(
+            &self,
+            b: &Block<6, L>,
+            rate: &[Lanes<L>; 6],
+            grad: &mut [Lanes<L>; 6],
+        ) {
+            self.0.force_gradient(b, rate, grad)
+        }
     }
 
     fn run<S: SplitHamiltonian<6>, U: Update>(sys: &S, method: &str, steps: usize) -> Block<6, 4> {
@@ -252,7 +342,16 @@ mod tests {
     #[test]
     fn fused_stages_give_the_bits_of_the_sub_flows_in_turn() {
         let k = Kepler::new(1.3);
-        for method in ["leapfrog", "yoshida4", "blanesmoan6", "kahanli8"] {
+        for method in [
+            "leapfrog",
+            "yoshida4",
+            "blanesmoan6",
+            "kahanli8",
+            "blanesmoan6a",
+            "chin4",
+            "omelyan6",
+            "omelyan8",
+        ] {
             let (fused, plain) = (
                 run::<_, Compensated>(&k, method, 500),
                 run::<_, Compensated>(&Unfused(k), method, 500),

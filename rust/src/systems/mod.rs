@@ -109,6 +109,71 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
         }
     }
 
+    /// kick(`h_kick`) at the cached `rate`, drift(`h_drift`), the kick rate at the new
+    /// coordinates (into `rate`), then kick(`h_last`) at it if given: one force
+    /// evaluation of a step and the updates around it. Fusable as `kick_drift`.
+    #[inline(always)]
+    fn kick_drift_rate<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<N, L>,
+        rate: &mut [Lanes<L>; N],
+        h_kick: f64,
+        h_drift: f64,
+        h_last: Option<f64>,
+    ) {
+        apply_kick::<Self, U, N, L>(b, rate, h_kick);
+        self.drift::<U, L>(b, h_drift);
+        self.kick_rate(b, rate);
+        if let Some(h) = h_last {
+            apply_kick::<Self, U, N, L>(b, rate, h);
+        }
+    }
+
+    /// Whether `force_gradient` is implemented, so that the force-gradient methods apply.
+    const FORCE_GRADIENT: bool = false;
+
+    /// G = ∇|F|² in the `KICKED` slots, at the current coordinates, where `rate` holds
+    /// the force F there (the unit-mass form of −∇{V,{T,V}}, as {V,{T,V}} = −|∇V|²
+    /// for T = ½|p|²). Only called when
+    /// `FORCE_GRADIENT` is true; the default fills NaN, so a misuse shows as a
+    /// non-finite orbit, never as quietly wrong numbers.
+    #[inline(always)]
+    fn force_gradient<const L: usize>(
+        &self,
+        _b: &Block<N, L>,
+        _rate: &[Lanes<L>; N],
+        grad: &mut [Lanes<L>; N],
+    ) {
+        for &k in Self::KICKED {
+            grad[k] = [f64::NAN; L];
+        }
+    }
+
+    /// The kick rate at the current coordinates (into `rate`), the force-gradient kick
+    /// s += `h_kick` F + `h_grad` G, then drift(`h_drift`) if given. Fusable as `kick_drift`.
+    #[inline(always)]
+    fn rate_gradient_kick_drift<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<N, L>,
+        rate: &mut [Lanes<L>; N],
+        h_kick: f64,
+        h_grad: f64,
+        h_drift: Option<f64>,
+    ) {
+        self.kick_rate(b, rate);
+        let mut grad = [[0.0; L]; N];
+        self.force_gradient(b, rate, &mut grad);
+        for &k in Self::KICKED {
+            let (s, c) = (&mut b.s[k], &mut b.comp[k]);
+            for l in 0..L {
+                U::add(&mut s[l], &mut c[l], h_kick * rate[k][l] + h_grad * grad[k][l]);
+            }
+        }
+        if let Some(h) = h_drift {
+            self.drift::<U, L>(b, h);
+        }
+    }
+
     /// The conserved energy, per lane.
     fn energy<const L: usize>(&self, s: &[Lanes<L>; N]) -> Lanes<L>;
     /// The conserved angular momentum vector (zero where the system has none; a

@@ -45,6 +45,22 @@ impl SplitHamiltonian<2> for SimplePendulum {
         add_scaled::<U, 2, L>(b, 0, h, &omega);
     }
 
+    const FORCE_GRADIENT: bool = true;
+
+    /// F = k sin θ with k = −g/l, so G = d(F²)/dθ = 2k cos θ F.
+    #[inline(always)]
+    fn force_gradient<const L: usize>(
+        &self,
+        b: &Block<2, L>,
+        rate: &[Lanes<L>; 2],
+        grad: &mut [Lanes<L>; 2],
+    ) {
+        let k2 = 2.0 * (-self.g / self.length);
+        for l in 0..L {
+            grad[1][l] = k2 * b.s[0][l].cos() * rate[1][l];
+        }
+    }
+
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 2], ds: &mut [Lanes<L>; 2]) {
         let k = -self.g / self.length;

@@ -156,6 +156,27 @@ impl SplitHamiltonian<7> for SphericalPendulum {
         }
     }
 
+    const FORCE_GRADIENT: bool = true;
+
+    /// On the sphere |F|² = g² ρ²/|r|² = g² (1 − z²/|r|²), whose gradient is tangent
+    /// already: G = ∇|F|² = 2g z/|r|² F. It is parallel to F, so it keeps p_φ.
+    #[inline(always)]
+    fn force_gradient<const L: usize>(
+        &self,
+        b: &Block<7, L>,
+        rate: &[Lanes<L>; 7],
+        grad: &mut [Lanes<L>; 7],
+    ) {
+        let s = &b.s;
+        for l in 0..L {
+            let (x, y, z) = (s[0][l], s[1][l], s[2][l]);
+            let factor = 2.0 * self.g * z / (x * x + y * y + z * z);
+            for i in 3..6 {
+                grad[i][l] = factor * rate[i][l];
+            }
+        }
+    }
+
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 7], ds: &mut [Lanes<L>; 7]) {
         for l in 0..L {
