@@ -2,7 +2,7 @@
 //! exact replay, and saving. Everything `integrate`, `Simulation`, batches and the
 //! benchmarks run ends up here.
 
-use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
+use crate::integrators::stepper::{rk4_step, splitting_step, splitting_steps, ScaledSplitting};
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
 
@@ -128,6 +128,9 @@ fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     monitor: &mut Option<Monitor<L>>,
     steps: u64,
 ) {
+    if let (Stepper::Splitting(c), None) = (stepper, monitor.as_ref()) {
+        return splitting_steps::<S, U, N, L>(sys, c, b, rate, steps);
+    }
     for _ in 0..steps {
         match stepper {
             Stepper::Splitting(c) => splitting_step::<S, U, N, L>(sys, c, b, rate),

@@ -79,6 +79,39 @@ pub fn splitting_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L
     }
 }
 
+/// `steps` steps of a splitting. A lone state (a block of one lane) is copied into a
+/// local block for them, which the compiler keeps in registers: its steps form one
+/// chain of dependent operations, and a store and reload of the state at every stage
+/// would lengthen it. Wider blocks are vectorised loops over their lanes in place.
+#[inline(always)]
+pub fn splitting_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    c: &ScaledSplitting,
+    b: &mut Block<N, L>,
+    rate: &mut [Lanes<L>; N],
+    steps: u64,
+) {
+    if L == 1 {
+        let mut local: Block<N, 1> = Block {
+            s: std::array::from_fn(|k| [b.s[k][0]]),
+            comp: std::array::from_fn(|k| [b.comp[k][0]]),
+            closest: [b.closest[0]],
+        };
+        let mut r: [Lanes<1>; N] = std::array::from_fn(|k| [rate[k][0]]);
+        for _ in 0..steps {
+            splitting_step::<S, U, N, 1>(sys, c, &mut local, &mut r);
+        }
+        for k in 0..N {
+            (b.s[k][0], b.comp[k][0], rate[k][0]) = (local.s[k][0], local.comp[k][0], r[k][0]);
+        }
+        b.closest[0] = local.closest[0];
+    } else {
+        for _ in 0..steps {
+            splitting_step::<S, U, N, L>(sys, c, b, rate);
+        }
+    }
+}
+
 /// One classical Runge–Kutta step; the final combination goes through the update policy.
 /// It evaluates no kick rate, so near-collisions are seen only in the states themselves.
 #[inline(always)]
