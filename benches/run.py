@@ -9,6 +9,7 @@ Workloads (benches/workloads/, registered by name; --list shows them):
   ensemble        10^4 orbits x 1000 steps: ns/orbit-step vs C SoA, REBOUND, numpy, heyoka
   single          one orbit x 10^6 steps: vs scalar C and REBOUND two-body loops
   work_precision  time vs max energy error over 100 periods, every method vs heyoka/DOP853
+  work_precision_pendulums  the same for the simple and spherical pendulums at large amplitude
   scaling         ns/orbit-step vs orbits and steps, linear fit a + b*(orbit-steps)
   memory          peak RSS of a 10^6-orbit integrate vs input + output bytes
   (+ any workload another module in benches/workloads/ registers, e.g. long_horizon.py)
@@ -159,6 +160,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             ctx.say(f"(no work-precision plot: {exc}; pip install matplotlib)")
         except Exception as exc:
             ctx.say(f"(work-precision plot failed: {type(exc).__name__}: {exc})")
+
+    if "work_precision_pendulums" in results and not args.no_plot:
+        try:
+            from workloads.pendulum_precision import plot as plot_pendulums
+            pend = plot_pendulums(results["work_precision_pendulums"], out / "work_precision_pendulums.png")
+            ctx.say(f"(pendulum work-precision plot: {pend})")
+        except Exception as exc:
+            ctx.say(f"(pendulum work-precision plot failed: {type(exc).__name__}: {exc})")
 
     targets = []
     for name, r in results.items():

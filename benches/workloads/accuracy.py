@@ -3,8 +3,10 @@
 1000 orbits (quick: 100), e = 0.5, over 100 periods (quick: 10), 1 thread for everyone.
 keplerfast: every fixed-step symplectic method (kf.Kepler().methods minus rk4 and logh),
 plain and compensated, at dt = P/N for N on a doubling grid 50 .. 3000 (quick: .. 1600);
-a method's sweep stops once its error stops improving or is below 1e-14. monitor=True;
-error = max over orbits of max_energy_error, the running maximum over EVERY step. Full:
+a method's sweep stops once its error stops improving or is below 1e-14. The time is that
+of kf.integrate with monitor=False (what a run costs); the error is the max over orbits of
+max_energy_error, the running maximum over EVERY step, from one more run of the same
+configuration with monitor=True (the monitor changes no bit of the trajectory). Full:
 median of >= 3 repeats after a warm-up; quick: median of 3, no warm-up. Then for each
 reported level, the N at which each competitive method crosses it is interpolated (power
 law between the bracketing grid points) and measured too ("refined" points). The targets
@@ -56,14 +58,23 @@ def _exact_drift(method: str) -> bool:
     return method == "kepler" or method.startswith("wh")
 
 
+def _max_error(y0, periods: int, method: str, comp: bool, N: int) -> tuple[float, int]:
+    """(max over orbits and every step of |dE/E|, orbits not ok) of one monitored run: the
+    monitor changes no bit of the trajectory, so it is the timed run's error too."""
+    traj = kf.integrate(kf.Kepler(1.0), y0, PERIOD / N, periods * N, method=method, threads=1,
+                        compensated=comp, monitor=True)
+    return float(max(traj.max_energy_error)), int((traj.status != "ok").sum())
+
+
 def _point(ctx: Context, y0, periods: int, method: str, comp: bool, N: int, refined=False) -> dict:
     quick = ctx.quick and ctx.min_repeats is None
     m = ctx.time_kf(y0, PERIOD / N, periods * N, method=method, threads=1, compensated=comp,
-                    monitor=True, repeats=3 if quick else None, warmup=not quick)
+                    monitor=False, repeats=3 if quick else None, warmup=not quick)
+    error, not_ok = _max_error(y0, periods, method, comp, N)
     return {"N": N, "dt": PERIOD / N, "steps": periods * N, "seconds": m.seconds,
             "seconds_min": m.seconds_min, "spread": m.spread, "repeats": m.repeats,
-            "error": m.max_energy_error, "final_error": m.final_energy_error,
-            "orbits_not_ok": m.info.get("orbits_not_ok", 0), "refined": refined}
+            "error": error, "final_error": m.final_energy_error,
+            "orbits_not_ok": not_ok, "refined": refined}
 
 
 @register("work_precision", "wall time vs max energy error: every method vs heyoka and DOP853", order=30)
@@ -216,9 +227,12 @@ def work_precision(ctx: Context) -> dict[str, Any]:
             continue
 
         def kf_maker(c, p):
-            return lambda: ctx.time_kf(y0, PERIOD / p["N"], periods * p["N"], method=c["method"], threads=1,
-                                       compensated=c["compensated"], monitor=True,
-                                       label=f"{c['label']} P/{p['N']}")
+            def timed():
+                m = ctx.time_kf(y0, PERIOD / p["N"], periods * p["N"], method=c["method"], threads=1,
+                                compensated=c["compensated"], monitor=False, label=f"{c['label']} P/{p['N']}")
+                m.max_energy_error = p["error"]   # of the same trajectory, from the sweep
+                return m
+            return timed
 
         makers = [kf_maker(c, p) for c, p in cands]
         makers.append(lambda: ctx.peer("heyoka-batch", y0, periods * 1000, PERIOD / 1000, tol=tol,
