@@ -11,27 +11,31 @@ from hypothesis import strategies as st
 import keplerfast as kf
 from conftest import kepler_state, period
 
-# (method, expected order, steps per period at e = 0 for the coarser of two runs)
-ORDERS = [
-    ("leapfrog", 2, 1000),
-    ("yoshida4", 4, 200),
-    ("yoshida6", 6, 100),
-    ("yoshida8", 8, 100),
-    ("blanesmoan4", 4, 400),
-    ("blanesmoan6", 6, 50),
-    ("kahanli6", 6, 100),
-    ("kahanli8", 8, 50),
-    ("mclachlan8", 8, 50),
-    ("blanesmoan6a", 6, 50),
-    ("chin4", 4, 200),
-    ("omelyan6", 6, 50),
-    ("omelyan8", 8, 50),
-    ("rk4", 4, 200),
+#: (method, steps per period at e = 0 for the coarser of two runs): where each method's
+#: error is in its asymptotic regime, well above round-off. The expected order is the
+#: core's, from `method_orders`.
+STEPS = [
+    ("leapfrog", 1000),
+    ("yoshida4", 200),
+    ("yoshida6", 100),
+    ("yoshida8", 100),
+    ("blanesmoan4", 400),
+    ("blanesmoan6", 50),
+    ("kahanli6", 100),
+    ("kahanli8", 50),
+    ("mclachlan8", 50),
+    ("blanesmoan6a", 50),
+    ("chin4", 200),
+    ("omelyan6", 50),
+    ("omelyan8", 50),
+    ("rk4", 800),  # its fifth-order term fades slowly on eccentric orbits
 ]
+ORDERS = kf.Kepler().method_orders
 
 # The force-gradient methods evaluate a gradient each system writes for itself: their
-# order is measured on the pendulums too. (method, order, steps over the span)
-FORCE_GRADIENT_ORDERS = [("chin4", 4, 200), ("omelyan6", 6, 100), ("omelyan8", 8, 100)]
+# order (the core's, from `method_orders`) is measured on the pendulums too.
+# (method, steps over the span for the coarser of two runs)
+FORCE_GRADIENT_STEPS = [("chin4", 200), ("omelyan6", 100), ("omelyan8", 100)]
 
 # Methods whose order is measured in their own test module (name: module).
 ORDER_TESTED_ELSEWHERE: set[str] = {
@@ -66,17 +70,17 @@ def measured_order(method: str, steps: int, orbit: dict[str, float]) -> float:
     return float(np.log2(errors[0] / errors[1]))
 
 
-@pytest.mark.parametrize("method,order,steps", ORDERS)
+@pytest.mark.parametrize("method,steps", STEPS)
 @given(orbit=orbits)
-def test_order_of_convergence(method: str, order: int, steps: int, orbit: dict[str, float]) -> None:
+def test_order_of_convergence(method: str, steps: int, orbit: dict[str, float]) -> None:
     # Pericentre passages need finer steps as e grows; scale like the pericentre time.
     n = int(steps * (1.0 - orbit["e"]) ** -1.5)
-    assert measured_order(method, n, orbit) == pytest.approx(order, abs=0.35)
+    assert measured_order(method, n, orbit) == pytest.approx(ORDERS[method], abs=0.35)
 
 
 def test_every_method_of_kepler_has_its_order_checked() -> None:
-    # A method joins the list only with a row in ORDERS (or its own order test).
-    unchecked = set(kf.Kepler().methods) - {m for m, _, _ in ORDERS} - ORDER_TESTED_ELSEWHERE
+    # A method joins the list only with a row in STEPS (or its own order test).
+    unchecked = set(kf.Kepler().methods) - {m for m, _ in STEPS} - ORDER_TESTED_ELSEWHERE
     assert not unchecked, f"methods without an order-of-convergence test: {sorted(unchecked)}"
 
 
@@ -85,7 +89,7 @@ def _pendulum_error(system: kf.System, y0: np.ndarray, method: str, span: float,
     return float(np.max(np.abs(final - exact)))
 
 
-@pytest.mark.parametrize("method,order,steps", FORCE_GRADIENT_ORDERS)
+@pytest.mark.parametrize("method,steps", FORCE_GRADIENT_STEPS)
 @pytest.mark.parametrize(
     "system,y0",
     [
@@ -94,17 +98,17 @@ def _pendulum_error(system: kf.System, y0: np.ndarray, method: str, span: float,
     ],
     ids=["simple", "spherical"],
 )
-def test_force_gradient_order_on_the_pendulums(system, y0, method: str, order: int, steps: int) -> None:
+def test_force_gradient_order_on_the_pendulums(system, y0, method: str, steps: int) -> None:
     # Two periods of a large swing, against kahanli8 at a step far below both runs'.
     span = 2.0 * 2.0 * np.pi * np.sqrt(system.length / system.g)
     exact = kf.integrate(system, y0, span / 20_000, 20_000, method="kahanli8").final
     e1 = _pendulum_error(system, y0, method, span, steps, exact)
     e2 = _pendulum_error(system, y0, method, span, 2 * steps, exact)
-    assert np.log2(e1 / e2) == pytest.approx(order, abs=0.4)
+    assert np.log2(e1 / e2) == pytest.approx(system.method_orders[method], abs=0.4)
 
 
 def test_force_gradient_methods_are_offered_where_the_gradient_is_written() -> None:
-    fg = {m for m, _, _ in FORCE_GRADIENT_ORDERS}
+    fg = {m for m, _ in FORCE_GRADIENT_STEPS}
     for system in (kf.Kepler(), kf.SimplePendulum(), kf.SphericalPendulum()):
         assert fg <= set(system.methods), system
     for system in (kf.RadialKepler(), kf.TwoBody(1.0, 1.0), kf.Kepler(c=30.0)):

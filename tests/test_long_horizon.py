@@ -1,4 +1,4 @@
-"""Long-horizon accuracy (issue 5): the exact Kepler drift ("kepler"), Wisdom–Holman
+"""Long-horizon accuracy: the exact Kepler drift ("kepler"), Wisdom–Holman
 ("wh", "wh4", "wh6") and the time-transformed leapfrog ("logh", "logh4"), each checked
 against an exact reference: the universal-variable solution (`kf.propagate_kepler`) or,
 with the relativistic term, a kahanli8 run at a step small enough to be exact to
@@ -14,7 +14,6 @@ import keplerfast as kf
 from conftest import kepler_state, period
 
 LANES = kf._core.LANES
-TIME_TRANSFORMED = kf.simulation.TIME_TRANSFORMED_METHODS
 WH_FAMILY = ("wh", "wh4", "wh6")
 LOGH_FAMILY = ("logh", "logh4")
 NEW_METHODS = ("kepler",) + WH_FAMILY + LOGH_FAMILY
@@ -139,8 +138,9 @@ def _wh_error(c: float, method: str, steps: int) -> float:
     return float(np.linalg.norm(final[:3] - reference[:3]))
 
 
-@pytest.mark.parametrize("method,order,steps", [("wh", 2, 100), ("wh4", 4, 50), ("wh6", 6, 25)])
-def test_wisdom_holman_order(method: str, order: int, steps: int) -> None:
+@pytest.mark.parametrize("method,steps", [("wh", 100), ("wh4", 50), ("wh6", 25)])
+def test_wisdom_holman_order(method: str, steps: int) -> None:
+    order = kf.Kepler(c=10.0).method_orders[method]
     measured = np.log2(_wh_error(10.0, method, steps) / _wh_error(10.0, method, 2 * steps))
     assert measured == pytest.approx(order, abs=0.35)
 
@@ -163,7 +163,7 @@ def test_newtonian_wisdom_holman_is_the_exact_flow() -> None:
 
 
 def test_mercury_perihelion_advance() -> None:
-    """43″ per century from the seed's relativistic term, SI units, wh at 300 steps per
+    """43″ per century from the first post-Newtonian term, SI units, wh at 300 steps per
     orbit. The eccentricity vector is compared at the start and after a whole number of
     (Newtonian) periods, where its short-period oscillation cancels."""
     gm, a, e, c = 1.32712440018e20, 5.7909e10, 0.2056, 299792458.0
@@ -210,8 +210,9 @@ def test_logh_phase_follows_the_exact_solution() -> None:
     assert np.max(np.linalg.norm(tr.y[:, :3] - exact[:, :3], axis=-1)) < 2e-4
 
 
-@pytest.mark.parametrize("method,order", [("logh", 2), ("logh4", 4)])
-def test_logh_order(method: str, order: int) -> None:
+@pytest.mark.parametrize("method", ["logh", "logh4"])
+def test_logh_order(method: str) -> None:
+    order = kf.Kepler().method_orders[method]
     # The phase error at the reported physical time, after 10 orbits at e = 0.9.
     errors = []
     for n in (200, 400):
@@ -221,12 +222,13 @@ def test_logh_order(method: str, order: int) -> None:
     assert np.log2(errors[0] / errors[1]) == pytest.approx(order, abs=0.35)
 
 
-@pytest.mark.parametrize("method,order", [("logh", 2), ("logh4", 4)])
-def test_relativistic_logh_order(method: str, order: int) -> None:
+@pytest.mark.parametrize("method", ["logh", "logh4"])
+def test_relativistic_logh_order(method: str) -> None:
     # With c the orbit is no longer kept exactly: the position error (against kahanli8
     # run to the very physical time logh reports) and the peak energy error both
     # converge at the method's order.
     system = kf.Kepler(1.0, c=10.0)
+    order = system.method_orders[method]
     y0 = kepler_state(e=0.6, inclination=0.4, true_anomaly=1.0)
     errors, energy_errors = [], []
     for n in (200, 400):
@@ -290,7 +292,7 @@ def test_compensated_summation_changes_a_result_by_round_off_only(method: str) -
     assert abs(energies[0] / energies[1] - 1.0) < 1e-12
     assert np.linalg.norm(momenta[0] - momenta[1]) < 1e-12 * np.linalg.norm(momenta[1])
     assert np.linalg.norm(compensated[:3] - plain[:3]) < 1e-11 * np.linalg.norm(plain[:3])
-    if method in TIME_TRANSFORMED:
+    if method in system.time_transformed_methods:
         assert runs[0].t[-1] == pytest.approx(runs[1].t[-1], rel=1e-12)
     if system.c is None:
         exact = kf.propagate_kepler(1.0, y0, runs[0].t[-1])
@@ -309,5 +311,5 @@ def test_batch_equals_solo_bit_for_bit(method: str) -> None:
     for i in (0, 1, LANES // 2, LANES - 1, LANES, LANES + 2):
         solo = kf.integrate(system, y0[i], dt, 300, method=method, save_every=37, monitor=True)
         assert np.array_equal(batch.y[i], solo.y), i
-        assert np.array_equal(batch.t[i] if method in TIME_TRANSFORMED else batch.t, solo.t), i
+        assert np.array_equal(batch.t[i] if method in system.time_transformed_methods else batch.t, solo.t), i
         assert batch.max_energy_error[i] == solo.max_energy_error, i
