@@ -83,8 +83,8 @@ def work_precision(ctx: Context) -> dict[str, Any]:
     cap = 1.0 if ctx.quick else 30.0   # seconds: a sweep stops before a run longer than this
     grid = GRID_QUICK if ctx.quick else GRID
     y0 = ctx.orbits(n)
-    ctx.say(f"{n} orbits x {periods} periods, e = 0.5, 1 thread; keplerfast at dt = P/N, monitor=True, "
-            "error = max over orbits and over every step of |dE/E|")
+    ctx.say(f"{n} orbits x {periods} periods, e = 0.5, 1 thread; keplerfast at dt = P/N timed with monitor=False, "
+            "error = max over orbits and over every step of |dE/E| (from a monitored run)")
     curves: list[dict[str, Any]] = []
     for method in _methods():
         for comp in (False, True):

@@ -28,13 +28,10 @@ impl ScaledSplitting {
             } else {
                 Vec::new()
             },
-            drift_ends: s.kicks[0] == 0.0 && s.kicks[m] == 0.0,
+            // With no kick inside the step either ("kepler"), the end kicks stay: their
+            // force evaluation is how the engine sees a step come near the centre.
+            drift_ends: m > 1 && s.kicks[0] == 0.0 && s.kicks[m] == 0.0,
         }
-    }
-
-    /// Whether the rate at a step's start is used (the engine evaluates it up front).
-    pub fn carries_rate(&self) -> bool {
-        !self.drift_ends
     }
 }
 
