@@ -216,7 +216,7 @@ def work_precision(ctx: Context) -> dict[str, Any]:
     # tolerance, re-timed in interleaved rounds (a slow phase of the machine hits all alike)
     targets = []
     ctx.say()
-    for level, tol, factor in ((1e-12, 1e-15, 2.0), (1e-8, 1e-9, 1.5)):
+    for level, tol, factor in ((1e-12, 1e-15, 2.0), (1e-8, 1e-9, 4.0)):
         cands = _candidates(curves, level, 2)
         h = heyoka.get(tol)
         if not cands or h is None:

@@ -98,10 +98,18 @@ def ensemble(ctx: Context) -> dict[str, Any]:
         if t_target != 2:
             where += " (the target is for 2; --threads has no 2)"
         targets.append(ctx.target(
-            f"keplerfast {method} (plain, kf.integrate) within 1.25× of the C SoA kernel {where}",
-            r, 1.25, "lower",
+            f"keplerfast {method} (plain, kf.integrate) at most 1.0× the C SoA kernel's time {where}",
+            r, 1.0, "lower",
             shown=None if r is None else f"{plain_t.ns_per_orbit_step:.3g} / {c_t.ns_per_orbit_step:.3g} ns = {r:.2f}×",
             why_missing="C peer unavailable", of=[plain_t, c_t]))
+        for t in threads:
+            plain, comp = kf_by_t[t]
+            rc = _ratio(comp, plain)
+            targets.append(ctx.target(
+                f"keplerfast {method} compensated at most 1.15× plain, {t} thread{'s' if t > 1 else ''}",
+                rc, 1.15, "lower",
+                shown=None if rc is None else f"{comp.ns_per_orbit_step:.3g} / {plain.ns_per_orbit_step:.3g} ns = {rc:.2f}×",
+                of=[plain, comp]))
         rk = _ratio(kern_by_t[t_target], c_t)
         if rk is not None:
             overhead = (plain_t.seconds - kern_by_t[t_target].seconds) / n * 1e9
@@ -162,7 +170,7 @@ def single(ctx: Context) -> dict[str, Any]:
         kfm, c = kf_rows[(method, False)], peers_[f"c-{method}"]
         r = _ratio(kfm, c)
         targets.append(ctx.target(
-            f"keplerfast {method} (plain, one orbit) within 1.3× of scalar C", r, 1.3, "lower",
+            f"keplerfast {method} (plain, one orbit) at most 1.0× scalar C's time", r, 1.0, "lower",
             shown=None if r is None else f"{kfm.ns_per_orbit_step:.3g} / {c.ns_per_orbit_step:.3g} ns = {r:.2f}×",
             why_missing="C peer unavailable", of=[kfm, c]))
     rb = peers_["rebound-leapfrog"]
