@@ -243,7 +243,10 @@ pub struct KickDrift<S, const N: usize>(pub S);
 
 impl<S: SplitHamiltonian<N>, const N: usize> Configured for KickDrift<S, N> {
     fn splits(&self) -> Vec<(Split, Vec<Scheme>)> {
-        vec![(Split::KineticPotential, kick_drift_schemes(S::FORCE_GRADIENT))]
+        vec![(
+            Split::KineticPotential,
+            kick_drift_schemes(S::FORCE_GRADIENT),
+        )]
     }
 
     fn engine(

@@ -143,4 +143,3 @@ pub fn rk4_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usiz
         add_scaled::<U, N, L>(b, j, h, &inc);
     }
 }
-

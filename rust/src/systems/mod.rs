@@ -175,7 +175,11 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
         for &k in Self::KICKED {
             let (s, c) = (&mut b.s[k], &mut b.comp[k]);
             for l in 0..L {
-                U::add(&mut s[l], &mut c[l], h_kick * rate[k][l] + h_grad * grad[k][l]);
+                U::add(
+                    &mut s[l],
+                    &mut c[l],
+                    h_kick * rate[k][l] + h_grad * grad[k][l],
+                );
             }
         }
         if let Some(h) = h_drift {
