@@ -212,11 +212,12 @@ pub trait Configured: Send + Sync {
     fn engine_bytes(&self, split: Split, n: usize) -> usize;
 }
 
-/// Every kick/drift method, in the order users see them.
-pub fn kick_drift_schemes() -> Vec<Scheme> {
-    integrators::method_names()
+/// Every kick/drift method, in the order users see them; the force-gradient ones only
+/// for a system whose kick has the gradient (`SplitHamiltonian::FORCE_GRADIENT`).
+pub fn kick_drift_schemes(force_gradient: bool) -> Vec<Scheme> {
+    integrators::method_names(force_gradient)
         .into_iter()
-        .filter_map(|name| integrators::scheme(name).ok())
+        .filter_map(|name| integrators::scheme(name, force_gradient).ok())
         .collect()
 }
 
@@ -244,7 +245,10 @@ pub struct KickDrift<S, const N: usize>(pub S);
 
 impl<S: SplitHamiltonian<N>, const N: usize> Configured for KickDrift<S, N> {
     fn splits(&self) -> Vec<(Split, Vec<Scheme>)> {
-        vec![(Split::KineticPotential, kick_drift_schemes())]
+        vec![(
+            Split::KineticPotential,
+            kick_drift_schemes(S::FORCE_GRADIENT),
+        )]
     }
 
     fn engine(
@@ -475,9 +479,11 @@ mod tests {
 
     #[test]
     fn every_kick_drift_method_has_a_scheme() {
-        assert_eq!(
-            kick_drift_schemes().len(),
-            integrators::method_names().len()
-        );
+        for force_gradient in [false, true] {
+            assert_eq!(
+                kick_drift_schemes(force_gradient).len(),
+                integrators::method_names(force_gradient).len()
+            );
+        }
     }
 }

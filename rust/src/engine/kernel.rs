@@ -4,7 +4,7 @@
 
 use super::energy::{step_jumped, EnergyWatch};
 use super::events::{self, EventPlan, Found, Watch};
-use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
+use crate::integrators::stepper::{rk4_step, splitting_step, splitting_steps, ScaledSplitting};
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
 
@@ -137,6 +137,10 @@ pub(crate) fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const
     steps: u64,
     mut watch: Option<(&mut Watch<L>, &EventPlan)>,
 ) {
+    // Unmonitored, unwatched splitting steps take the register-resident path.
+    if let (Stepper::Splitting(c), None, None) = (stepper, monitor.as_ref(), watch.as_ref()) {
+        return splitting_steps::<S, U, N, L>(sys, c, b, rate, steps);
+    }
     for _ in 0..steps {
         match stepper {
             Stepper::Splitting(c) => splitting_step::<S, U, N, L>(sys, c, b, rate),

@@ -20,7 +20,7 @@ mod validate;
 pub use simd::{level as simd_level, Level as SimdLevel};
 pub use snapshot::SNAPSHOT_VERSION;
 
-use crate::error::Error;
+use crate::error::{invalid, Error};
 use crate::integrators::Scheme;
 use crate::systems::{Fault, SplitHamiltonian};
 use batch::Batch;
@@ -145,6 +145,12 @@ pub fn build<S: SplitHamiltonian<N>, const N: usize>(
 ) -> Result<Box<dyn Engine>, Error> {
     validate::states(&system, y)?;
     validate::dt(settings.dt)?;
+    if settings.scheme.uses_force_gradient() && !S::FORCE_GRADIENT {
+        return Err(invalid(format!(
+            "method: {} needs the force gradient, which this system does not provide",
+            settings.scheme.name()
+        )));
+    }
     Ok(if y.len() == S::PUBLIC_DIM {
         Box::new(Batch::<S, N, 1>::new(system, settings, y)?)
     } else {

@@ -47,7 +47,9 @@ pub const REGISTRATION: Registration = Registration {
 
 impl Configured for KeplerParams {
     fn splits(&self) -> Vec<(Split, Vec<Scheme>)> {
-        let mut splits = vec![(Split::KineticPotential, kick_drift_schemes())];
+        // The relativistic kick has no force gradient written: those methods are Newtonian.
+        let force_gradient = self.c.is_none() && <Kepler as SplitHamiltonian<6>>::FORCE_GRADIENT;
+        let mut splits = vec![(Split::KineticPotential, kick_drift_schemes(force_gradient))];
         splits.extend(kepler_splits(self.c.is_some()));
         splits
     }
