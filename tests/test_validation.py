@@ -32,7 +32,7 @@ COVERED = {
     "Kepler", "RadialKepler", "SimplePendulum", "SphericalPendulum", "TwoBody",
     "Simulation", "integrate", "elements", "propagate_kepler", "kepler_period",
     "orbit_radius", "areal_velocity", "pendulum_period", "small_angle_period",
-    "conical_pendulum", "resume", "state_from_elements", "open",
+    "conical_pendulum", "resume", "state_from_elements", "open", "Event",
 }
 #: Public names that take no user input of their own.
 NO_INPUT = {
