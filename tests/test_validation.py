@@ -36,7 +36,7 @@ COVERED = {
 }
 #: Public names that take no user input of their own.
 NO_INPUT = {
-    "System", "Trajectory", "Elements", "ConicalPendulum", "CheckpointError", "CheckpointBusyError", "simd_level",
+    "System", "Trajectory", "Elements", "ConicalPendulum", "CheckpointError", "CheckpointBusyError", "Events", "simd_level",
     "__version__",
 }
 
