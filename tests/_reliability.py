@@ -1,5 +1,6 @@
-"""Shared catalogue for the reliability tests (issue 7): every public system with a
-regular sample state and the domain of each of its parameters, as API.md states them.
+"""Shared catalogue for the reliability tests: every public system with a regular
+sample state; the domain of each of its parameters is read from the system itself (the
+core's registration), never restated here.
 
 A system that has not landed yet in `keplerfast` is simply absent from `systems()`;
 `test_validation.test_every_public_name_is_covered` fails when `keplerfast.__all__`
@@ -23,20 +24,35 @@ class SystemCase:
     kwargs: dict[str, Any]
     #: A regular state, well away from any singularity.
     state: tuple[float, ...]
-    #: Parameters that must be finite and positive.
-    positive: tuple[str, ...] = ()
-    #: Parameters that must be finite (any sign, zero allowed).
-    finite: tuple[str, ...] = ()
-    #: Parameters that must be finite and non-negative.
-    non_negative: tuple[str, ...] = ()
-    #: Parameters that are optional (None allowed) but positive when given.
-    optional_positive: tuple[str, ...] = ()
     #: Extra regular states, for batches.
     others: tuple[tuple[float, ...], ...] = field(default_factory=tuple)
 
     @property
     def cls(self) -> type:
         return getattr(kf, self.cls_name)
+
+    def _named(self, domain: str, optional: bool) -> tuple[str, ...]:
+        return tuple(n for n, (d, o) in self.cls.parameter_domains().items() if d == domain and o == optional)
+
+    @property
+    def positive(self) -> tuple[str, ...]:
+        """Parameters that must be finite and positive."""
+        return self._named("positive", False)
+
+    @property
+    def finite(self) -> tuple[str, ...]:
+        """Parameters that must be finite (any sign, zero allowed)."""
+        return self._named("finite", False)
+
+    @property
+    def non_negative(self) -> tuple[str, ...]:
+        """Parameters that must be finite and non-negative."""
+        return self._named("non_negative", False)
+
+    @property
+    def optional_positive(self) -> tuple[str, ...]:
+        """Parameters that are optional (None allowed) but positive when given."""
+        return self._named("positive", True)
 
     def make(self, **overrides: Any) -> Any:
         return self.cls(**{**self.kwargs, **overrides})
@@ -52,50 +68,36 @@ _ALL_CASES = [
         "Kepler",
         {},
         (1.0, 0.0, 0.0, 0.0, 1.2, 0.0),
-        positive=("gm",),
-        non_negative=("collision_radius",),
-        optional_positive=("c",),
         others=((1.0, 0.2, 0.1, -0.1, 0.9, 0.05), (-0.7, 0.4, 0.0, -0.3, -1.1, 0.2)),
     ),
     SystemCase(
         "Kepler",
         {"c": 50.0},
         (1.0, 0.0, 0.0, 0.0, 1.2, 0.0),
-        positive=("gm",),
-        non_negative=("collision_radius",),
-        optional_positive=("c",),
         others=((1.0, 0.2, 0.1, -0.1, 0.9, 0.05),),
     ),
     SystemCase(
         "RadialKepler",
         {},
         (1.0, 0.0, 0.05, 1.1),
-        positive=("gm",),
-        optional_positive=("c",),
         others=((1.3, 0.5, -0.1, 0.6), (0.8, 2.0, 0.0, 1.5)),
     ),
     SystemCase(
         "SimplePendulum",
         {},
         (0.5, 0.1),
-        positive=("length", "mass"),
-        finite=("g",),
         others=((-1.0, 0.3), (2.0, -0.5)),
     ),
     SystemCase(
         "SphericalPendulum",
         {},
         (1.0, 0.0, 0.1, 0.8),
-        positive=("length", "mass"),
-        finite=("g",),
         others=((0.7, 1.0, -0.2, 1.5), (2.0, -1.0, 0.3, -0.4)),
     ),
     SystemCase(
         "TwoBody",
         {"m1": 1.0, "m2": 0.5},
         (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, -1.0, 0.0),
-        positive=("m1", "m2", "G"),
-        non_negative=("collision_radius",),
         others=((0.0, 1.0, 0.0, 0.0, -0.5, 0.1, -0.6, 0.0, 0.0, 0.4, 0.3, 0.0),),
     ),
 ]

@@ -1,5 +1,6 @@
 """Every large allocation of the core is fallible: under an address-space limit a run
-either completes or raises MemoryError, wherever the limit falls (never an abort)."""
+either completes, is refused by the size check, or raises MemoryError, wherever the
+limit falls (never an abort)."""
 
 from __future__ import annotations
 
@@ -32,6 +33,9 @@ SCRIPT = textwrap.dedent(
         print("ran")
     except MemoryError:
         print("MemoryError")
+    except ValueError as exc:
+        # The size check refusing the run before any work: as good.
+        print("refused" if "memory" in str(exc) else repr(exc))
     """
 )
 
@@ -46,4 +50,5 @@ def test_a_memory_limit_gives_memory_error_never_an_abort(method: str) -> None:
         run = subprocess.run([sys.executable, "-c", SCRIPT, str(extra), method], capture_output=True, text=True)
         assert run.returncode == 0, (extra, run.returncode, run.stderr[-2000:])
         outcomes.append(run.stdout.strip())
-    assert outcomes[0] == "MemoryError" and outcomes[-1] == "ran", outcomes
+    assert outcomes[0] in {"MemoryError", "refused"} and outcomes[-1] == "ran", outcomes
+    assert set(outcomes) <= {"MemoryError", "refused", "ran"}, outcomes

@@ -3,10 +3,11 @@
 
 use rayon::prelude::*;
 
+use super::events::{EventPlan, EventRecord, EventSpec};
 use super::kernel::{export_states, BlockState, Monitor, SaveTarget, Stepper};
 use super::snapshot::{self, MonitorRecord, OrbitRecord};
 use super::{pool, simd, validate, Advance, Engine, OrbitStatus, Settings};
-use crate::error::{try_with_capacity, Error};
+use crate::error::{invalid, try_with_capacity, Error};
 use crate::integrators::stepper::ScaledSplitting;
 use crate::integrators::Scheme;
 use crate::lanes::{Block, Compensated, Plain};
@@ -19,6 +20,8 @@ pub struct Batch<S: SplitHamiltonian<N>, const N: usize, const L: usize> {
     n: usize,
     blocks: Vec<BlockState<N, L>>,
     steps_done: u64,
+    /// The events watched for and the chosen output times.
+    plan: EventPlan,
 }
 
 impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
@@ -44,9 +47,12 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
                 block,
                 stops: Vec::new(),
                 lanes,
+                found: Vec::new(),
             }
         }));
         Ok(Batch {
+            plan: EventPlan::new(Vec::new(), settings.dt, dim, None, 0)
+                .expect("no events is a valid plan"),
             system,
             settings,
             stepper,
@@ -102,6 +108,11 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
     fn advance(&mut self, request: Advance<'_>) -> Result<(), Error> {
         let dim = S::PUBLIC_DIM;
         validate::request(&request, self.n, dim, self.steps_done)?;
+        if self.plan.points.len() > request.rows_total {
+            return Err(invalid(
+                "advance: the output buffer has fewer rows than the chosen output times",
+            ));
+        }
         let Advance {
             steps,
             save_every,
@@ -111,6 +122,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
             threads,
         } = request;
         let (sys, stepper, compensated) = (&self.system, &self.stepper, self.settings.compensated);
+        let plan = &self.plan;
         let before = self.steps_done;
         let run = |bs: &mut BlockState<N, L>, slab: &mut [f64]| {
             let target = SaveTarget {
@@ -121,10 +133,12 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
             };
             if compensated {
                 simd::advance::<S, Compensated, N, L>(
-                    sys, stepper, bs, before, steps, save_every, target,
+                    sys, stepper, bs, before, steps, save_every, target, plan,
                 )
             } else {
-                simd::advance::<S, Plain, N, L>(sys, stepper, bs, before, steps, save_every, target)
+                simd::advance::<S, Plain, N, L>(
+                    sys, stepper, bs, before, steps, save_every, target, plan,
+                )
             }
         };
         let slab = L * rows_total * dim;
@@ -230,5 +244,34 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         }
         self.steps_done = steps_done;
         Ok(())
+    }
+
+    fn set_events(
+        &mut self,
+        specs: Vec<EventSpec>,
+        time_slot: Option<usize>,
+        verbatim: usize,
+    ) -> Result<(), Error> {
+        let points = std::mem::take(&mut self.plan.points);
+        let verbatim = verbatim.min(N);
+        self.plan = EventPlan::new(specs, self.settings.dt, S::PUBLIC_DIM, time_slot, verbatim)?;
+        self.plan.points = points;
+        Ok(())
+    }
+
+    fn set_output_times(&mut self, times: &[f64]) -> Result<(), Error> {
+        self.plan.set_times(times)
+    }
+
+    fn take_events(&mut self) -> Vec<EventRecord> {
+        let (sys, plan) = (&self.system, &self.plan);
+        let mut records = Vec::new();
+        for (i, bs) in self.blocks.iter_mut().enumerate() {
+            let mut found = std::mem::take(&mut bs.found);
+            // Found stretch by stretch: by lane, then in the order of the run.
+            found.sort_by_key(|f| f.lane);
+            records.extend(found.iter().map(|f| f.export(sys, plan, i * L)));
+        }
+        records
     }
 }

@@ -3,6 +3,7 @@
 //! benchmarks run ends up here.
 
 use super::energy::{step_jumped, EnergyWatch};
+use super::events::{self, EventPlan, Found, Watch};
 use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
@@ -50,7 +51,11 @@ impl<const L: usize> Monitor<L> {
     }
 
     #[inline(always)]
-    fn observe<S: SplitHamiltonian<N>, const N: usize>(&mut self, sys: &S, s: &[Lanes<L>; N]) {
+    pub(crate) fn observe<S: SplitHamiltonian<N>, const N: usize>(
+        &mut self,
+        sys: &S,
+        s: &[Lanes<L>; N],
+    ) {
         let e = sys.energy(s);
         for l in 0..L {
             let scale = if self.e0[l] == 0.0 {
@@ -73,7 +78,7 @@ impl<const L: usize> Monitor<L> {
         }
     }
 
-    fn lane(&self, l: usize) -> Monitor<1> {
+    pub(crate) fn lane(&self, l: usize) -> Monitor<1> {
         Monitor {
             e0: [self.e0[l]],
             h0: [[self.h0[0][l]], [self.h0[1][l]], [self.h0[2][l]]],
@@ -92,6 +97,8 @@ pub struct BlockState<const N: usize, const L: usize> {
     pub stops: Vec<(usize, Stop<N>)>,
     /// Lanes holding real orbits; the rest pad the block.
     pub lanes: usize,
+    /// Events met since the engine's owner last took them, in the order of the run.
+    pub found: Vec<Found<N>>,
 }
 
 impl<const N: usize, const L: usize> BlockState<N, L> {
@@ -121,13 +128,14 @@ pub struct SaveTarget<'a> {
 }
 
 #[inline(always)]
-fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+pub(crate) fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     b: &mut Block<N, L>,
     rate: &mut [Lanes<L>; N],
     monitor: &mut Option<Monitor<L>>,
     steps: u64,
+    mut watch: Option<(&mut Watch<L>, &EventPlan)>,
 ) {
     for _ in 0..steps {
         match stepper {
@@ -144,10 +152,13 @@ fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
         if let Some(m) = monitor.as_mut() {
             m.observe(sys, &b.s);
         }
+        if let Some((w, plan)) = watch.as_mut() {
+            w.observe(sys, plan, &b.s);
+        }
     }
 }
 
-fn initial_rate<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+pub(crate) fn initial_rate<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     b: &mut Block<N, L>,
@@ -171,11 +182,20 @@ fn lane_fault<S: SplitHamiltonian<N>, const N: usize>(
             sys.passed_through_singularity(start, end)
                 .then_some(Fault::Collision)
         })
-        .or_else(|| step_jumped(sys, start, end).then_some(Fault::EnergyJump))
+        .or_else(|| {
+            // A radial orbit's only way to jump is through its centre: a collision.
+            step_jumped(sys, start, end).then(|| {
+                if sys.on_collision_course(start) {
+                    Fault::Collision
+                } else {
+                    Fault::EnergyJump
+                }
+            })
+        })
 }
 
 /// Replays one lane of a chunk step by step from its start and returns where it stops.
-fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+pub(crate) fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     start: &BlockState<N, L>,
@@ -190,7 +210,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
     for j in 0..chunk {
         let (prev, prev_comp, prev_monitor) = (b.lane(0), b.lane_comp(0), monitor);
         b.closest = [f64::INFINITY];
-        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1);
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
         if let Some(fault) = lane_fault(sys, &prev, &b.lane(0), b.closest[0]) {
             return Some(Stop {
                 fault,
@@ -207,7 +227,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
 
 /// A stopped lane keeps being computed with its block; give it a running neighbour's
 /// state so that it carries regular numbers (no overflow or subnormal slow paths).
-fn park_lane<const N: usize, const L: usize>(bs: &mut BlockState<N, L>, lane: usize) {
+pub(crate) fn park_lane<const N: usize, const L: usize>(bs: &mut BlockState<N, L>, lane: usize) {
     if let Some(donor) = (0..bs.lanes).find(|&l| bs.running(l)) {
         let (s, c) = (bs.block.lane(donor), bs.block.lane_comp(donor));
         bs.block.set_lane(lane, &s, &c);
@@ -232,7 +252,10 @@ fn save_rows<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
 }
 
 /// Advances one block by `steps`, saving after every `save_every`-th step of this call
-/// (none when `save_every` is 0). `steps_before` is the engine's step count on entry.
+/// (none when `save_every` is 0) and at the plan's output points met on the way (those
+/// at the call's first and last step included), recording the plan's events.
+/// `steps_before` is the engine's step count on entry.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
@@ -242,9 +265,20 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
     steps: u64,
     save_every: u64,
     mut target: SaveTarget<'_>,
+    plan: &EventPlan,
 ) {
     let mut rate = initial_rate(sys, stepper, &mut bs.block);
     let mut energy = EnergyWatch::new(sys, &bs.block);
+    let mut watch = Watch::new(sys, plan, &bs.block);
+    // Held apart while the block runs, so that the chunks' start copies do not copy it.
+    let mut found = std::mem::take(&mut bs.found);
+    let write_points = |bs: &BlockState<N, L>, target: &mut SaveTarget<'_>, step: u64| {
+        let (rows_total, dim) = (target.rows_total, target.dim);
+        events::write_points::<S, U, N, L>(
+            sys, stepper, plan, bs, step, target.out, rows_total, dim,
+        );
+    };
+    write_points(bs, &mut target, steps_before);
     let mut done = 0u64;
     let mut saved = 0usize;
     while done < steps {
@@ -253,18 +287,39 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         } else {
             u64::MAX
         };
-        let chunk = CHECK_INTERVAL.min(steps - done).min(to_save);
+        let to_point = events::next_point_after(plan, steps_before + done)
+            .map_or(u64::MAX, |p| p - (steps_before + done));
+        let chunk = CHECK_INTERVAL.min(steps - done).min(to_save).min(to_point);
         let start = bs.clone();
         bs.block.closest = [f64::INFINITY; L];
-        run_steps::<S, U, N, L>(
-            sys,
-            stepper,
-            &mut bs.block,
-            &mut rate,
-            &mut bs.monitor,
-            chunk,
-        );
-        let mut parked = false;
+        // This chunk's events: final once the fault checks below have passed.
+        let mut pending = Vec::new();
+        let mut parked = match watch.as_mut() {
+            None => {
+                run_steps::<S, U, N, L>(
+                    sys,
+                    stepper,
+                    &mut bs.block,
+                    &mut rate,
+                    &mut bs.monitor,
+                    chunk,
+                    None,
+                );
+                false
+            }
+            Some(w) => events::run_watched::<S, U, N, L>(
+                sys,
+                stepper,
+                plan,
+                bs,
+                &mut rate,
+                w,
+                &start,
+                steps_before + done,
+                chunk,
+                &mut pending,
+            ),
+        };
         let energy_end = EnergyWatch::new(sys, &bs.block);
         for lane in 0..bs.lanes {
             if bs.running(lane)
@@ -282,7 +337,8 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                     steps_before + done,
                     chunk,
                 );
-                if stop.is_some() {
+                if let Some(s) = stop {
+                    events::drop_from(&mut pending, lane, s.step);
                     bs.set_stop(lane, stop);
                     park_lane(bs, lane);
                     parked = true;
@@ -290,6 +346,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
             }
         }
         energy = energy_end;
+        found.append(&mut pending);
         if parked {
             // The rate is a pure function of the coordinates: the other lanes' bits stay.
             rate = initial_rate(sys, stepper, &mut bs.block);
@@ -300,7 +357,9 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
             save_rows(sys, bs, &mut target, saved);
             saved += 1;
         }
+        write_points(bs, &mut target, steps_before + done);
     }
+    bs.found = found;
 }
 
 /// The block's public states now (stopped orbits at their last regular state).

@@ -10,6 +10,7 @@
 
 mod batch;
 mod energy;
+pub mod events;
 pub mod kernel;
 pub mod pool;
 mod simd;
@@ -23,6 +24,7 @@ use crate::error::Error;
 use crate::integrators::Scheme;
 use crate::systems::{Fault, SplitHamiltonian};
 use batch::Batch;
+use events::{EventRecord, EventSpec};
 
 /// Block width of a batch: a multiple of every x86-64 vector width in f64.
 pub const LANES: usize = 32;
@@ -118,6 +120,21 @@ pub trait Engine: Send + Sync {
     fn snapshot(&self) -> Result<Vec<f64>, Error>;
     /// Restores what `snapshot` gave (of an engine built with the same settings).
     fn restore(&mut self, data: &[f64]) -> Result<(), Error>;
+    /// The events to watch for from now on; `time_slot` is the public slot of the
+    /// physical time of a time-transformed method (event times are read from it).
+    /// `verbatim`: leading public components kept verbatim as internal slots
+    /// (`events::verbatim_components`), which the kernel reads straight from the lanes.
+    fn set_events(
+        &mut self,
+        specs: Vec<EventSpec>,
+        time_slot: Option<usize>,
+        verbatim: usize,
+    ) -> Result<(), Error>;
+    /// Chosen output times: each `advance` writes row i of `out` when it passes time i
+    /// (the sub-step from the step before it, on a copy); `save_every` rows are then off.
+    fn set_output_times(&mut self, times: &[f64]) -> Result<(), Error>;
+    /// The events met since the last call, by orbit, each orbit's in the order met.
+    fn take_events(&mut self) -> Vec<EventRecord>;
 }
 
 /// A batch of `S` states, in blocks of one for a lone state and of `LANES` otherwise.
