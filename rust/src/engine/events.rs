@@ -819,7 +819,7 @@ mod tests {
         records.sort_by_key(|r| r.orbit);
         let mut out = vec![0.0; y.len()];
         e.states(&mut out);
-        (out, records, e.statuses())
+        (out, records, e.statuses().unwrap())
     }
 
     #[test]
@@ -929,7 +929,7 @@ mod tests {
         first.advance(Advance::steps(517)).unwrap();
         let mut events = first.take_events();
         let mut resumed = spec.engine("yoshida6", 0.01, true, false, &y).unwrap();
-        resumed.restore(&first.snapshot()).unwrap();
+        resumed.restore(&first.snapshot().unwrap()).unwrap();
         resumed
             .set_events(apsides(&spec, false), None, verbatim_components(&spec))
             .unwrap();

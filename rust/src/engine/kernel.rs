@@ -186,7 +186,16 @@ fn lane_fault<S: SplitHamiltonian<N>, const N: usize>(
             sys.passed_through_singularity(start, end)
                 .then_some(Fault::Collision)
         })
-        .or_else(|| step_jumped(sys, start, end).then_some(Fault::EnergyJump))
+        .or_else(|| {
+            // A radial orbit's only way to jump is through its centre: a collision.
+            step_jumped(sys, start, end).then(|| {
+                if sys.on_collision_course(start) {
+                    Fault::Collision
+                } else {
+                    Fault::EnergyJump
+                }
+            })
+        })
 }
 
 /// Replays one lane of a chunk step by step from its start and returns where it stops.
