@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension (private: use the `keplerfast` package)."""
 
-from typing import Any, Literal, TypedDict, final
+from typing import Literal, TypedDict, final
 
 import numpy as np
 from numpy.typing import NDArray
