@@ -40,7 +40,11 @@ impl ScaledSplitting {
         ScaledSplitting {
             kicks: self.kicks.iter().map(|a| a * theta).collect(),
             drifts: self.drifts.iter().map(|b| b * theta).collect(),
-            gradients: self.gradients.iter().map(|c| c * (theta * theta * theta)).collect(),
+            gradients: self
+                .gradients
+                .iter()
+                .map(|c| c * (theta * theta * theta))
+                .collect(),
             drift_ends: self.drift_ends,
         }
     }

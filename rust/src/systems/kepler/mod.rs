@@ -107,6 +107,43 @@ impl KeplerParams {
         }
     }
 
+    /// The full vector field of the 7-slot relativistic state (h² in slot 6 rides along),
+    /// shared by the relativistic system and the Wisdom–Holman split of it.
+    #[inline(always)]
+    pub(crate) fn relativistic_derivative<const L: usize>(
+        &self,
+        s: &[Lanes<L>; 7],
+        ds: &mut [Lanes<L>; 7],
+    ) {
+        let inv_c2 = self.inv_c2();
+        for l in 0..L {
+            let k = relativistic_radial_factor(self.gm, inv_c2, lane_r2(s, l), s[6][l]);
+            for i in 0..3 {
+                ds[i][l] = s[3 + i][l];
+                ds[3 + i][l] = k * s[i][l];
+            }
+            ds[6][l] = 0.0;
+        }
+    }
+
+    /// The conserved energy of the 7-slot relativistic state, per lane.
+    #[inline(always)]
+    pub(crate) fn relativistic_energy_lanes<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
+        let inv_c2 = self.inv_c2();
+        std::array::from_fn(|l| {
+            relativistic_energy(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[6][l])
+        })
+    }
+
+    /// The energy budget |T| + |V| of the 7-slot relativistic state, per lane.
+    #[inline(always)]
+    pub(crate) fn relativistic_budget_lanes<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
+        let inv_c2 = self.inv_c2();
+        std::array::from_fn(|l| {
+            relativistic_budget(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[6][l])
+        })
+    }
+
     /// 1/c², zero when Newtonian.
     #[inline(always)]
     pub fn inv_c2(&self) -> f64 {

@@ -8,8 +8,8 @@
 //! stays separate, free of the extra multiply on its hot path.
 
 use super::{
-    cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, relativistic_budget,
-    relativistic_energy, relativistic_radial_factor, KeplerRelativistic,
+    cross, lane_r2, on_radial_orbit, plunged_through_centre, relativistic_radial_factor,
+    KeplerRelativistic,
 };
 use crate::lanes::{add_scaled, Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
@@ -61,31 +61,17 @@ impl SplitHamiltonian<7> for KeplerRelativistic {
 
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 7], ds: &mut [Lanes<L>; 7]) {
-        for l in 0..L {
-            let r2 = lane_r2(s, l);
-            let k = self.radial_factor(r2, s[H2][l]);
-            for i in 0..3 {
-                ds[i][l] = s[3 + i][l];
-                ds[3 + i][l] = k * s[i][l];
-            }
-            ds[H2][l] = 0.0;
-        }
+        self.0.relativistic_derivative(s, ds)
     }
 
     #[inline(always)]
     fn energy<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
-        let inv_c2 = self.inv_c2();
-        std::array::from_fn(|l| {
-            relativistic_energy(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
-        })
+        self.0.relativistic_energy_lanes(s)
     }
 
     #[inline(always)]
     fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
-        let inv_c2 = self.inv_c2();
-        std::array::from_fn(|l| {
-            relativistic_budget(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
-        })
+        self.0.relativistic_budget_lanes(s)
     }
 
     const HAS_CENTRE: bool = true;

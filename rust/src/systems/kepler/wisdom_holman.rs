@@ -25,10 +25,7 @@
 //! Bit-identity: a lane's arithmetic does not depend on its block's other lanes (masked
 //! iteration) nor on the SIMD level, so a state's trajectory does not depend on its batch.
 
-use super::{
-    cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, relativistic_budget,
-    relativistic_energy, relativistic_radial_factor, KeplerWisdomHolman,
-};
+use super::{cross, lane_r2, on_radial_orbit, plunged_through_centre, KeplerWisdomHolman};
 use crate::analytic::lanes::kepler_flow;
 use crate::lanes::{Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
@@ -83,32 +80,17 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
 
     #[inline(always)]
     fn derivative<const L: usize>(&self, s: &[Lanes<L>; 7], ds: &mut [Lanes<L>; 7]) {
-        let inv_c2 = self.inv_c2();
-        for l in 0..L {
-            let r2 = lane_r2(s, l);
-            let k = relativistic_radial_factor(self.gm, inv_c2, r2, s[H2][l]);
-            for i in 0..3 {
-                ds[i][l] = s[3 + i][l];
-                ds[3 + i][l] = k * s[i][l];
-            }
-            ds[H2][l] = 0.0;
-        }
+        self.0.relativistic_derivative(s, ds)
     }
 
     #[inline(always)]
     fn energy<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
-        let inv_c2 = self.inv_c2();
-        std::array::from_fn(|l| {
-            relativistic_energy(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
-        })
+        self.0.relativistic_energy_lanes(s)
     }
 
     #[inline(always)]
     fn energy_budget<const L: usize>(&self, s: &[Lanes<L>; 7]) -> Lanes<L> {
-        let inv_c2 = self.inv_c2();
-        std::array::from_fn(|l| {
-            relativistic_budget(self.gm, inv_c2, lane_r2(s, l), lane_v2(s, l), s[H2][l])
-        })
+        self.0.relativistic_budget_lanes(s)
     }
 
     const HAS_CENTRE: bool = true;
