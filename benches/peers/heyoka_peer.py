@@ -111,7 +111,7 @@ def batch(y0, steps: int, dt: float, *, tol: float | None = None, batch_size: in
                         raise RuntimeError(f"heyoka: orbit {c * b + j} stopped with {outcome}")
                     nsteps[c, j] = res[3]
             out[c] = ta.state
-        return sw.total, (out, nsteps)
+        return sw.total, sw.cpu_total, (out, nsteps)
 
     timing, (out, nsteps) = measure(run, repeats=repeats, warmup=warmup, self_timed=True)
     final = np.ascontiguousarray(out.transpose(0, 2, 1).reshape(-1, 6)[:n])

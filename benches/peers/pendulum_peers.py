@@ -113,7 +113,7 @@ def heyoka(kind: str, y0: np.ndarray, t_end: float, *, tol: float, repeats: int 
                 if res[0] != hy.taylor_outcome.time_limit:
                     raise RuntimeError(f"heyoka: state {c * b + j} stopped with {res[0]}")
             out[c] = ta.state
-        return sw.total, out
+        return sw.total, sw.cpu_total, out
 
     timing, out = measure(run, repeats=repeats, warmup=warmup, self_timed=True)
     final = np.ascontiguousarray(out.transpose(0, 2, 1).reshape(-1, d)[:n])

@@ -3,7 +3,10 @@
 The machine the benchmarks run on is shared (2 cores, other jobs compiling), so a
 single timing is noise. `measure` runs `setup()` (untimed) then `fn(*args)` (timed)
 `warmup + repeats` times, with the garbage collector off during the timed call,
-and reports the median of the `repeats` timed runs (plus min and all samples).
+and reports the median of the `repeats` timed runs (plus min and all samples). Each
+repeat also records the process's CPU time (all threads), which a loaded machine
+disturbs far less than wall time: a run descheduled for half its wall time still
+shows its own CPU seconds.
 
 `Stopwatch` accumulates several timed sections inside one run, for peers where
 only part of the work belongs inside the timer (e.g. heyoka's `propagate_until`
@@ -22,6 +25,11 @@ from typing import Any, Callable
 @dataclass
 class Timing:
     samples: list[float] = field(default_factory=list)  # seconds, one per timed repeat
+    cpu_samples: list[float] = field(default_factory=list)  # process CPU seconds, same repeats
+
+    @property
+    def cpu_median(self) -> float:
+        return statistics.median(self.cpu_samples) if self.cpu_samples else float("nan")
 
     @property
     def median(self) -> float:
@@ -48,20 +56,25 @@ class Timing:
 
 
 class Stopwatch:
-    """Accumulating timer: `with sw: ...` adds the block's wall time to `sw.total`."""
+    """Accumulating timer: `with sw: ...` adds the block's wall time to `sw.total` and its
+    process CPU time to `sw.cpu_total`."""
 
-    __slots__ = ("total", "_t0")
+    __slots__ = ("total", "cpu_total", "_t0", "_c0")
 
     def __init__(self) -> None:
         self.total = 0.0
+        self.cpu_total = 0.0
         self._t0 = 0.0
+        self._c0 = 0.0
 
     def __enter__(self) -> "Stopwatch":
+        self._c0 = time.process_time()
         self._t0 = time.perf_counter()
         return self
 
     def __exit__(self, *exc: Any) -> None:
         self.total += time.perf_counter() - self._t0
+        self.cpu_total += time.process_time() - self._c0
 
 
 def measure(fn: Callable[..., Any], *, setup: Callable[[], tuple] | None = None,
@@ -72,8 +85,9 @@ def measure(fn: Callable[..., Any], *, setup: Callable[[], tuple] | None = None,
     - `setup()` returns the argument tuple for `fn`; it runs before every call and is
       never timed (fresh simulations, fresh copies of the initial state, ...).
     - `self_timed=True`: `fn` returns `(seconds, result)` itself (a C kernel's own
-      clock, or a Stopwatch total), and that figure is recorded instead of the wall
-      time around the call.
+      clock), or `(seconds, cpu_seconds, result)` (a Stopwatch's two totals), and that
+      figure is recorded instead of the time around the call; with the two-tuple the
+      CPU time is the one around the call.
     - `warmup` untimed calls run first (JIT, caches, thread pools, page faults).
     """
     repeats = max(1, int(repeats))
@@ -84,17 +98,21 @@ def measure(fn: Callable[..., Any], *, setup: Callable[[], tuple] | None = None,
         for k in range(max(0, int(warmup)) + repeats):
             args = setup() if setup is not None else ()
             gc.disable()
+            c0 = time.process_time()
             t0 = time.perf_counter()
             out = fn(*args)
             t1 = time.perf_counter()
+            cpu = time.process_time() - c0
             if gc_was_enabled:
                 gc.enable()
-            if self_timed:
+            seconds = t1 - t0
+            if self_timed and len(out) == 3:
+                seconds, cpu, out = out
+            elif self_timed:
                 seconds, out = out
-            else:
-                seconds = t1 - t0
             if k >= warmup:
                 timing.samples.append(float(seconds))
+                timing.cpu_samples.append(float(cpu))
                 result = out
     finally:
         if gc_was_enabled:

@@ -279,7 +279,7 @@ def work_precision(ctx: Context) -> dict[str, Any]:
             sp, factor, "higher",
             shown=f"{km.label} {fmt_s(km.seconds)} (max error {km.max_energy_error:.1e}) vs heyoka "
                   f"{fmt_s(hm.seconds)}: {faster(sp)}",
-            of=[km, hm])
+            of=[km, hm], ratio_of=(hm, km))
         t["keplerfast"] = km
         t["heyoka"] = hm
         targets.append(t)
@@ -312,7 +312,7 @@ def work_precision(ctx: Context) -> dict[str, Any]:
         targets.append(ctx.target(text, ratio, limit, "lower",
                                   shown=f"{km.label} {fmt_s(km.seconds)} (max error {km.max_energy_error:.1e}) "
                                         f"vs heyoka {fmt_s(hm.seconds)}: {ratio:.2f}×, {faster(1 / ratio)}",
-                                  of=[km, hm]))
+                                  of=[km, hm], ratio_of=(km, hm)))
     return {"n": n, "periods": periods, "threads": 1, "curves": curves, "summary": summary,
             "targets": targets, "levels": list(LEVELS)}
 

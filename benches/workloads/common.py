@@ -29,7 +29,16 @@ import keplerfast as kf
 import peers
 from peers import PERIOD, energy_error, make_orbits, measure
 
-__all__ = ["Context", "Meas", "PERIOD", "faster", "fmt_ns", "fmt_ratio", "fmt_s", "fmt_e"]
+__all__ = ["Context", "Meas", "PERIOD", "faster", "fmt_ns", "fmt_ratio", "fmt_s", "fmt_e", "timed"]
+
+
+def timed(timing: Any, scale: float = 1.0) -> dict[str, Any]:
+    """A Timing's figures as Meas fields (wall and CPU), each multiplied by `scale`."""
+    return {"seconds": timing.median * scale, "seconds_min": timing.min * scale,
+            "spread": timing.spread, "repeats": len(timing.samples),
+            "samples": [x * scale for x in timing.samples],
+            "cpu_seconds": timing.cpu_median * scale if timing.cpu_samples else None,
+            "cpu_samples": [x * scale for x in timing.cpu_samples]}
 
 
 @dataclass
@@ -50,6 +59,15 @@ class Meas:
     max_energy_error: float | None = None   # keplerfast monitor=True: max over orbits and steps
     threads: int = 1
     info: dict[str, Any] = field(default_factory=dict)
+    cpu_seconds: float | None = None   # median process CPU time of the repeats (all threads)
+    cpu_samples: list[float] = field(default_factory=list)
+
+    @property
+    def cpu_share(self) -> float | None:
+        """CPU seconds per wall second: below the thread count when the run was descheduled."""
+        if self.cpu_seconds is None or not self.seconds > 0 or not math.isfinite(self.cpu_seconds):
+            return None
+        return self.cpu_seconds / self.seconds
 
     @property
     def ns_per_orbit_step(self) -> float:
@@ -164,12 +182,15 @@ class Context:
 
     def target(self, text: str, value: float | None, limit: float, better: str = "lower",
                shown: str | None = None, why_missing: str = "",
-               of: Sequence[Any] = ()) -> dict[str, Any]:
+               of: Sequence[Any] = (), ratio_of: tuple[Any, Any] | None = None) -> dict[str, Any]:
         """Print `target: text → met / not met` and return it as a dict.
 
         value is the measured figure (e.g. keplerfast/C time ratio), limit the target's bound;
         better="lower" means met when value <= limit, "higher" when value >= limit. `of`: the
         measurements behind it; a spread over 50 % in any of them is flagged as noisy.
+        ratio_of=(numerator, denominator): value is a ratio of these two measurements' wall
+        times; the same ratio from their CPU times is printed beside it with its own verdict
+        (on a loaded machine the steadier figure).
         """
         if value is None or not math.isfinite(value):
             met = None
@@ -182,8 +203,16 @@ class Context:
         noisy = spread > 0.5
         if noisy and met is not None:
             verdict += f"; noisy, spread up to {spread:.0%}: rerun on a quiet machine"
+        cpu_value = cpu_met = None
+        if ratio_of is not None and met is not None and None not in ratio_of:
+            shares = [m.cpu_share for m in ratio_of]
+            if None not in shares and shares[1] > 0:
+                cpu_value = value * shares[0] / shares[1]
+                cpu_met = bool(cpu_value <= limit) if better == "lower" else bool(cpu_value >= limit)
+                verdict += f"; CPU time {cpu_value:.3g} → {'met' if cpu_met else 'NOT MET'}"
         self.say(f"  target: {text} → {verdict}")
         return {"target": text, "value": value, "limit": limit, "better": better, "met": met,
+                "cpu_value": cpu_value, "cpu_met": cpu_met,
                 "shown": shown, "note": (why_missing or None) if met is None else None, "max_spread": spread if of else None,
                 "noisy": noisy}
 
@@ -260,15 +289,15 @@ class Context:
 
         t_warm = None
         if warmup or repeats is None:
-            t0 = time.perf_counter()
-            call()
-            t_warm = time.perf_counter() - t0
+            warm_timing, _ = measure(call, repeats=1, warmup=0)
+            t_warm = warm_timing.samples[0]
         reps = repeats if repeats is not None else self.repeats_for(t_warm)
         # a run of over a second gains nothing from a warm-up: keep that call as a sample
         keep_warm = warmup and repeats is None and t_warm is not None and t_warm > 1.0 and reps > 1
         timing, traj = measure(call, repeats=reps - 1 if keep_warm else reps, warmup=0)
         if keep_warm:
-            timing.samples.insert(0, t_warm)
+            timing.samples.insert(0, warm_timing.samples[0])
+            timing.cpu_samples.insert(0, warm_timing.cpu_samples[0])
         y0_2d = np.asarray(y0).reshape(-1, 6)
         fin = np.asarray(traj.final).reshape(-1, 6)
         ferr = np.abs(energy_error(y0_2d, fin))
@@ -279,9 +308,8 @@ class Context:
         bad = int(np.sum(status != "ok"))
         kind = "compensated" if compensated else "plain"
         return Meas(label=label or f"keplerfast {method} {kind}", code="keplerfast",
-                    n=y0_2d.shape[0], steps=int(steps), dt=float(dt), seconds=timing.median,
-                    seconds_min=timing.min, spread=timing.spread, repeats=len(timing.samples),
-                    samples=list(timing.samples), final_energy_error=float(np.nanmax(ferr)),
+                    n=y0_2d.shape[0], steps=int(steps), dt=float(dt), **timed(timing),
+                    final_energy_error=float(np.nanmax(ferr)),
                     max_energy_error=mx, threads=int(threads),
                     info={"method": method, "compensated": compensated, "monitor": monitor,
                           "orbits_not_ok": bad, "warmup_seconds": t_warm})
@@ -304,9 +332,7 @@ class Context:
         fin = np.asarray(sim.state).reshape(-1, 6)
         kind = "compensated" if compensated else "plain"
         return Meas(label=label or f"keplerfast {method} {kind} (Simulation.step)", code="keplerfast",
-                    n=y0_2d.shape[0], steps=int(steps), dt=float(dt), seconds=timing.median,
-                    seconds_min=timing.min, spread=timing.spread, repeats=len(timing.samples),
-                    samples=list(timing.samples),
+                    n=y0_2d.shape[0], steps=int(steps), dt=float(dt), **timed(timing),
                     final_energy_error=float(np.nanmax(np.abs(energy_error(y0_2d, fin)))),
                     threads=int(threads),
                     info={"method": method, "compensated": compensated, "monitor": False,
@@ -346,8 +372,7 @@ class Context:
             info["scaled_from_orbits"] = res.n
             info["time_scale"] = scale
         return Meas(label=label or name, code=name, n=int(round(res.n * scale)), steps=res.steps,
-                    dt=res.dt, seconds=t.median * scale, seconds_min=t.min * scale, spread=t.spread,
-                    repeats=len(t.samples), samples=[s * scale for s in t.samples],
+                    dt=res.dt, **timed(t, scale),
                     final_energy_error=res.max_abs_energy_error,
                     threads=int(info.get("threads", 1)), info=info)
 
@@ -361,6 +386,7 @@ def _merge(ms: list[Meas]) -> Meas:
     if len(ms) == 1:
         return ms[0]
     samples = [s for m in ms for s in m.samples]
+    cpu = [s for m in ms for s in m.cpu_samples] if all(m.cpu_samples for m in ms) else []
     med = statistics.median(samples)
     last = ms[-1]
     info = dict(last.info)
@@ -369,7 +395,8 @@ def _merge(ms: list[Meas]) -> Meas:
                 seconds=med, seconds_min=min(samples),
                 spread=(max(samples) - min(samples)) / med if len(samples) > 1 else 0.0,
                 repeats=len(samples), samples=samples, final_energy_error=last.final_energy_error,
-                max_energy_error=last.max_energy_error, threads=last.threads, info=info)
+                max_energy_error=last.max_energy_error, threads=last.threads, info=info,
+                cpu_seconds=statistics.median(cpu) if cpu else None, cpu_samples=cpu)
 
 
 def machine_info() -> dict[str, Any]:

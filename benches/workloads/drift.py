@@ -27,7 +27,7 @@ import numpy as np
 import keplerfast as kf
 from peers import PERIOD, energy_error, make_orbits, measure
 from workloads import register
-from workloads.common import Context, Meas, fmt_e, fmt_ns, fmt_ratio
+from workloads.common import Context, Meas, fmt_e, fmt_ns, fmt_ratio, timed
 
 E_RANGE = (0.0, 0.7)
 DIVISORS = (137.3, 10.0, 2.0)
@@ -51,9 +51,8 @@ def _time_system(ctx: Context, system: Any, y0: np.ndarray, dt: float, steps: in
 
     timing, traj = measure(call, repeats=ctx.repeats_for(_once(call)), warmup=0)
     fin = np.asarray(traj.final).reshape(-1, 6)
-    return Meas(label=label, code="keplerfast", n=y0.shape[0], steps=steps, dt=dt, seconds=timing.median,
-                seconds_min=timing.min, spread=timing.spread, repeats=len(timing.samples),
-                samples=list(timing.samples), final_energy_error=float(np.nanmax(np.abs(energy_error(y0, fin)))),
+    return Meas(label=label, code="keplerfast", n=y0.shape[0], steps=steps, dt=dt, **timed(timing),
+                final_energy_error=float(np.nanmax(np.abs(energy_error(y0, fin)))),
                 threads=threads, info={"method": method, "compensated": False})
 
 
@@ -79,8 +78,7 @@ def _time_propagate(ctx: Context, y0: np.ndarray, t: float, label: str = "kepler
         else:
             os.environ["KEPLERFAST_NUM_THREADS"] = saved
     return Meas(label=label, code="keplerfast", n=y0.shape[0], steps=1, dt=t,
-                seconds=timing.median, seconds_min=timing.min, spread=timing.spread, repeats=len(timing.samples),
-                samples=list(timing.samples), final_energy_error=float(np.nanmax(np.abs(energy_error(y0, fin)))),
+                **timed(timing), final_energy_error=float(np.nanmax(np.abs(energy_error(y0, fin)))),
                 threads=1, info={"function": "propagate_kepler"})
 
 
@@ -142,15 +140,15 @@ def drift(ctx: Context) -> dict[str, Any]:
             if threads == 1 and div in (137.3, 10.0):
                 targets.append(ctx.target(f"kepler ≤ 0.33× REBOUND WHFast test particles per orbit-step, P/{div:g}, 1 thread",
                                           value=kep.ns_per_orbit_step / ref.ns_per_orbit_step, limit=0.33,
-                                          of=[kep, ref]))
+                                          of=[kep, ref], ratio_of=(kep, ref)))
                 targets.append(ctx.target(f"wh on Kepler(c) ≤ 0.4× REBOUND WHFast test particles, P/{div:g}, 1 thread",
                                           value=wh.ns_per_orbit_step / ref.ns_per_orbit_step, limit=0.4,
-                                          of=[wh, ref]))
+                                          of=[wh, ref], ratio_of=(wh, ref)))
             if threads == ctx.threads[0] and div == 10.0 and got[-2] is not None:
                 prop = got[-2]
                 targets.append(ctx.target("propagate_kepler ≤ 0.2× a REBOUND WHFast step per state, P/10, 1 thread",
                                           value=prop.ns_per_orbit_step / ref.ns_per_orbit_step, limit=0.2,
-                                          of=[prop, ref]))
+                                          of=[prop, ref], ratio_of=(prop, ref)))
     ctx.table(["dt", "threads", "code", "ns/orbit-step", "min", "spread", "÷ WHFast tp",
                "|dE/E|"], rows)
     peri = pericentre_error()

@@ -17,7 +17,7 @@ import keplerfast as kf
 from peers import measure
 
 from . import register
-from .common import PERIOD, Context, Meas, fmt_ns, fmt_ratio
+from .common import PERIOD, Context, Meas, fmt_ns, fmt_ratio, timed
 
 DT = PERIOD / 1000
 METHODS = ("leapfrog", "yoshida4")
@@ -31,9 +31,8 @@ def _timed(ctx: Context, y0: np.ndarray, steps: int, method: str, events: tuple,
 
     timing, traj = measure(call, repeats=ctx.repeats_for(0.3), warmup=1)
     found = 0 if traj.events is None else len(traj.events)
-    return Meas(label=label, code="keplerfast", n=y0.shape[0], steps=steps, dt=DT, seconds=timing.median,
-                seconds_min=timing.min, spread=timing.spread, repeats=len(timing.samples),
-                samples=list(timing.samples), final_energy_error=float("nan"), threads=1,
+    return Meas(label=label, code="keplerfast", n=y0.shape[0], steps=steps, dt=DT, **timed(timing),
+                final_energy_error=float("nan"), threads=1,
                 info={"method": method, "events": [e.label() for e in events], "found": found})
 
 
@@ -57,6 +56,7 @@ def events(ctx: Context) -> dict[str, Any]:
                          str(m.repeats), str(m.info["found"]), fmt_ratio(m.seconds / plain.seconds)])
         out += [plain.to_json(), idle.to_json(), watched.to_json()]
         targets.append(ctx.target(f"{method}: two non-terminal events cost <= 1.3x the run without",
-                                  value=ratio, limit=1.3, shown=f"{ratio:.2f}x", of=[plain, watched]))
+                                  value=ratio, limit=1.3, shown=f"{ratio:.2f}x", of=[plain, watched],
+                                  ratio_of=(watched, plain)))
     ctx.table(["run", "ns/orbit-step", "min", "spread", "reps", "events found", "time / no events"], rows)
     return {"rows": out, "targets": targets}

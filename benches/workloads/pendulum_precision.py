@@ -31,7 +31,7 @@ from peers.timing import measure
 
 from . import register
 from .accuracy import _best, _candidates, chosen_methods, draw_curves
-from .common import Context, Meas, faster, fmt_e, fmt_s
+from .common import Context, Meas, faster, fmt_e, fmt_s, timed
 
 PERIOD = 2.0 * math.pi
 GRID = (12, 25, 50, 100, 200, 400, 800, 1600)
@@ -79,17 +79,15 @@ def _time(system, y0, method: str, comp: bool, N: int, periods: int, *, repeats:
         bad = 0
     kind = "compensated" if comp else "plain"
     return Meas(label=label or f"{method} {kind}", code="keplerfast", n=len(y0), steps=steps, dt=PERIOD / N,
-                seconds=timing.median, seconds_min=timing.min, spread=timing.spread,
-                repeats=len(timing.samples), samples=list(timing.samples), final_energy_error=float("nan"),
+                **timed(timing), final_energy_error=float("nan"),
                 max_energy_error=error, threads=1,
                 info={"method": method, "compensated": comp, "N": N, "orbits_not_ok": bad})
 
 
 def _peer_meas(res, label: str, scale: float = 1.0) -> Meas:
     t = res.timing
-    return Meas(label=label, code=res.name, n=int(res.n * scale), steps=1, dt=res.dt, seconds=t.median * scale,
-                seconds_min=t.min * scale, spread=t.spread, repeats=len(t.samples),
-                samples=[s * scale for s in t.samples], final_energy_error=res.max_abs_energy_error,
+    return Meas(label=label, code=res.name, n=int(res.n * scale), steps=1, dt=res.dt, **timed(t, scale),
+                final_energy_error=res.max_abs_energy_error,
                 threads=1, info=dict(res.info))
 
 
@@ -186,7 +184,8 @@ def _sweep(ctx: Context, kind: str, system, y0, periods: int) -> dict[str, Any]:
                 + f"; heyoka tol {tol:g} {fmt_s(hm.seconds)} (final error {hm.final_energy_error:.1e})")
         t = ctx.target(text, ratio, limit, "lower",
                        shown=f"{km.label} {fmt_s(km.seconds)} (max error {km.max_energy_error:.1e}) vs heyoka "
-                             f"{fmt_s(hm.seconds)}: {ratio:.2f}×, {faster(1 / ratio)}", of=[km, hm])
+                             f"{fmt_s(hm.seconds)}: {ratio:.2f}×, {faster(1 / ratio)}", of=[km, hm],
+                       ratio_of=(km, hm))
         targets.append(t)
     return {"curves": curves, "summary": summary, "targets": targets}
 

@@ -101,7 +101,7 @@ def ensemble(ctx: Context) -> dict[str, Any]:
             f"keplerfast {method} (plain, kf.integrate) at most 1.0× the C SoA kernel's time {where}",
             r, 1.0, "lower",
             shown=None if r is None else f"{plain_t.ns_per_orbit_step:.3g} / {c_t.ns_per_orbit_step:.3g} ns = {r:.2f}×",
-            why_missing="C peer unavailable", of=[plain_t, c_t]))
+            why_missing="C peer unavailable", of=[plain_t, c_t], ratio_of=(plain_t, c_t)))
         for t in threads:
             plain, comp = kf_by_t[t]
             rc = _ratio(comp, plain)
@@ -109,7 +109,7 @@ def ensemble(ctx: Context) -> dict[str, Any]:
                 f"keplerfast {method} compensated at most 1.15× plain, {t} thread{'s' if t > 1 else ''}",
                 rc, 1.15, "lower",
                 shown=None if rc is None else f"{comp.ns_per_orbit_step:.3g} / {plain.ns_per_orbit_step:.3g} ns = {rc:.2f}×",
-                of=[plain, comp]))
+                of=[plain, comp], ratio_of=(comp, plain)))
         rk = _ratio(kern_by_t[t_target], c_t)
         if rk is not None:
             overhead = (plain_t.seconds - kern_by_t[t_target].seconds) / n * 1e9
@@ -172,14 +172,14 @@ def single(ctx: Context) -> dict[str, Any]:
         targets.append(ctx.target(
             f"keplerfast {method} (plain, one orbit) at most 1.0× scalar C's time", r, 1.0, "lower",
             shown=None if r is None else f"{kfm.ns_per_orbit_step:.3g} / {c.ns_per_orbit_step:.3g} ns = {r:.2f}×",
-            why_missing="C peer unavailable", of=[kfm, c]))
+            why_missing="C peer unavailable", of=[kfm, c], ratio_of=(kfm, c)))
     rb = peers_["rebound-leapfrog"]
     speedup = None if rb is None else rb.ns_per_orbit_step / lf.ns_per_orbit_step
     targets.append(ctx.target(
         "keplerfast leapfrog ≥ 4× faster than REBOUND's two-body leapfrog", speedup, 4.0, "higher",
         shown=None if speedup is None else
         f"{rb.ns_per_orbit_step:.3g} / {lf.ns_per_orbit_step:.3g} ns: {faster(speedup)}",
-        why_missing="REBOUND unavailable", of=[lf, rb]))
+        why_missing="REBOUND unavailable", of=[lf, rb], ratio_of=(rb, lf)))
     wh = peers_["rebound-whfast"]
     if wh is not None:
         ctx.say(f"  (for reference: keplerfast yoshida4 is {faster(wh.ns_per_orbit_step / y4.ns_per_orbit_step)} "
