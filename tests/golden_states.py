@@ -8,6 +8,7 @@ Regenerate only in a commit of its own that says which change of results was int
 from __future__ import annotations
 
 import argparse
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -58,7 +59,12 @@ def run_all() -> dict[str, np.ndarray]:
         for method in system.methods:
             for compensated in (False, True):
                 key = f"{name}|{method}|{'compensated' if compensated else 'plain'}"
-                traj = kf.integrate(system, y0, dt, STEPS, method=method, compensated=compensated, monitor=True)
+                # The batch holds orbits the coarse methods do not resolve: a record of
+                # bits, so their energy-drift warning is expected.
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", kf.EnergyDriftWarning)
+                    traj = kf.integrate(system, y0, dt, STEPS, method=method, compensated=compensated,
+                                        monitor=True)
                 out[key + "|final"] = np.asarray(traj.final)
                 out[key + "|status"] = np.asarray(traj.status).astype("U16")
                 out[key + "|stop_step"] = np.asarray(traj.stop_step, dtype=np.int64)

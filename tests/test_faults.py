@@ -5,6 +5,7 @@ solo run bit for bit, for every method of every system."""
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -122,8 +123,12 @@ def _cases():
 
 
 def _solo(h: Hostile, y, method: str, save_every: int | None, steps: int | None = None):
-    return kf.integrate(h.system, np.asarray(y), h.dt, _steps(h, method) if steps is None else steps,
-                        method=method, save_every=save_every)
+    # A hostile orbit's last regular steps may already carry its energy far off: that
+    # warning is expected here (tests/test_integrate.py checks it).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", kf.EnergyDriftWarning)
+        return kf.integrate(h.system, np.asarray(y), h.dt, _steps(h, method) if steps is None else steps,
+                            method=method, save_every=save_every)
 
 
 def _saved_steps(steps: int, k: int | None) -> np.ndarray:

@@ -300,6 +300,8 @@ def test_compensated_summation_changes_a_result_by_round_off_only(method: str) -
 
 
 @pytest.mark.parametrize("method", NEW_METHODS)
+# The captured orbits' last steps carry their energy far off: that warning is expected.
+@pytest.mark.filterwarnings("ignore::keplerfast.EnergyDriftWarning")
 def test_batch_equals_solo_bit_for_bit(method: str) -> None:
     system = _system_for(method)
     rng = np.random.default_rng(5)

@@ -2,9 +2,15 @@
 passes its pericentre passes through the centre (a collision, whatever the method and
 step), and a step that changes the energy by more than the whole energy budget of its
 ends stops as "energy-jump". Regular orbits are never stopped by either. Every method of
-every system with a centre, over a grid of steps."""
+every system with a centre, over a grid of steps.
+
+An energy that wanders over many steps, each within the per-step rule, is not stopped
+but reported: `integrate` warns (`kf.EnergyDriftWarning`) when an orbit ends "ok" with
+its energy more than a quarter of |E0| from its start."""
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import pytest
@@ -108,3 +114,44 @@ def test_pendulums_are_never_stopped_at_any_amplitude() -> None:
             for dt in [1e-3, 1e-2, 3e-2]:
                 traj = kf.integrate(system, y0, dt, 2000, method=method)
                 assert (np.asarray(traj.status) == "ok").all(), (system, method, dt)
+
+
+def test_an_energy_that_wanders_over_many_coarse_steps_is_reported() -> None:
+    """yoshida4 at dt = 0.3 (about P/21) on e = 0.6: no single step jumps, but after
+    2000 steps the bound orbit has become unbound (|dE/E0| ≈ 1.3). The circular orbit
+    beside it is resolved at that step; the warning names the other one."""
+    circular = np.array([1.0, 0, 0, 0, 1.0, 0])
+    e = 0.6
+    eccentric = np.array([1 - e, 0, 0, 0, np.sqrt((1 + e) / (1 - e)), 0])
+    with pytest.warns(kf.EnergyDriftWarning, match=r"1 of 2 orbits .*worst: orbit 1, \|E - E0\|/\|E0\| = 1\.3"):
+        traj = kf.integrate(kf.Kepler(), np.array([circular, eccentric]), 0.3, 2000, method="yoshida4")
+    assert (traj.status == "ok").all()
+    assert abs(traj.energy_error()[1, -1]) > 1.0
+
+
+@pytest.mark.parametrize("method", ["yoshida4", "leapfrog", "kepler", "wh"])
+def test_a_resolved_run_is_not_reported(method: str) -> None:
+    e = 0.6
+    y0 = np.array([1 - e, 0, 0, 0, np.sqrt((1 + e) / (1 - e)), 0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        traj = kf.integrate(kf.Kepler(), y0, 2 * np.pi / 500, 5000, method=method)
+    assert traj.status == "ok"
+
+
+def test_a_system_without_a_centre_is_not_judged() -> None:
+    """A pendulum's energy error is bounded by its swing: no energy budget, no warning,
+    even at a step of a fifth of its period."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        traj = kf.integrate(kf.SimplePendulum(), np.array([3.0, 0.0]), 1.5, 2000, method="leapfrog")
+    assert traj.status == "ok"
+
+
+def test_the_report_comes_from_a_run_into_a_store_too(tmp_path) -> None:
+    e = 0.6
+    y0 = np.array([1 - e, 0, 0, 0, np.sqrt((1 + e) / (1 - e)), 0])
+    with pytest.warns(kf.EnergyDriftWarning, match="1 of 1 orbits") as caught:
+        kf.integrate(kf.Kepler(), y0, 0.3, 2000, method="yoshida4", save_every=100, out=tmp_path / "run.zarr")
+    # It points at the caller's line, not inside keplerfast.
+    assert all(w.filename == __file__ for w in caught)

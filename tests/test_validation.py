@@ -38,7 +38,7 @@ COVERED = {
 #: Public names that take no user input of their own.
 NO_INPUT = {
     "System", "Trajectory", "Elements", "ConicalPendulum", "CheckpointError", "CheckpointBusyError", "simd_level",
-    "__version__", "Events",
+    "__version__", "Events", "EnergyDriftWarning",
 }
 
 

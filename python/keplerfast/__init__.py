@@ -17,7 +17,7 @@ from .analytic import Elements, elements, kepler_period, orbit_radius, areal_vel
 from .analytic import state_from_elements
 from .checkpoint import CheckpointBusyError, CheckpointError, resume
 from .events import Event, Events
-from .simulation import Simulation, Trajectory, integrate
+from .simulation import EnergyDriftWarning, Simulation, Trajectory, integrate
 from .analytic import ConicalPendulum, conical_pendulum, pendulum_period, small_angle_period
 from .systems import Kepler, System
 from .systems import RadialKepler, SimplePendulum, SphericalPendulum, TwoBody
@@ -50,6 +50,7 @@ def __getattr__(name: str) -> object:
 
 __all__ = [
     "CheckpointBusyError",
+    "EnergyDriftWarning",
     "CheckpointError",
     "ConicalPendulum",
     "Elements",

@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -339,6 +340,8 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
     and returns the Trajectory."""
     interrupted = False
     timed = isinstance(plan.schedule, TimeSchedule)
+    # The states this drive starts from: the energy check at the end compares with them.
+    start = out[:, 0] if not timed and sim.steps_done == 0 else sim._engine.states()
     if timed:
         sim._engine.set_output_times(plan.schedule.times)
     bar = _progress_bar(plan.steps, sim.steps_done) if plan.progress else None
@@ -383,6 +386,7 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
             out[at_event, -1] = current[at_event]
         rows = out.reshape(sim.batch_shape + out.shape[1:])
         times = rows[..., dim] if sim.time_transformed else np.multiply(step_index, sim.dt, dtype=np.float64)
+    warn_energy_drift(sim.system, start[:, :dim], current[:, :dim], np.asarray(status).reshape(-1), sim.dt)
     monitored = sim.monitored()
     return Trajectory(
         system=sim.system,
@@ -399,6 +403,63 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
         interrupted=interrupted,
         events=found,
     )
+
+
+class EnergyDriftWarning(RuntimeWarning):
+    """Orbits ended "ok" with an energy far from their initial one: the steps were too
+    coarse to resolve them (see `warn_energy_drift`)."""
+
+
+#: An orbit whose energy changed over the run by more than this fraction of its initial
+#: energy is reported: the steps did not resolve it, however regular its state looks.
+DRIFT_FRACTION = 0.25
+#: The energy's scale is |E0|, but at least this fraction of the energy budget (the sum
+#: of the energy's terms' magnitudes): for an orbit of almost zero energy (near-parabolic)
+#: a relative error says nothing.
+DRIFT_BUDGET_FLOOR = 1e-3
+
+
+def warn_energy_drift(system: System, start: FloatArray, end: FloatArray, status: Any, dt: float) -> None:
+    """RuntimeWarning when orbits that ended "ok" changed their energy by more than
+    `DRIFT_FRACTION` of its scale between `start` and `end` `(n, dim)`.
+
+    The engine stops a single step that jumps; an energy that wanders over many steps
+    too coarse for the orbit (a bound orbit that ends unbound) passes each step's check
+    and would otherwise end silently with status "ok". Only systems with a singular
+    centre (the Kepler problems) have the budget this needs; a pendulum's energy error
+    is bounded by its swing."""
+    e0, _, b0 = system._invariants(start)
+    e1, _, b1 = system._invariants(end)
+    if not np.isfinite(b0).any():
+        return
+    with np.errstate(invalid="ignore"):
+        relative = np.abs(e1 - e0) / np.maximum(np.abs(e0), DRIFT_BUDGET_FLOOR * np.minimum(b0, b1))
+        drifted = (status == "ok") & (relative > DRIFT_FRACTION)
+    if not drifted.any():
+        return
+    bad = np.flatnonzero(drifted)
+    worst = int(bad[np.argmax(relative[bad])])
+    warnings.warn(
+        f"{bad.size} of {drifted.size} orbits ended with an energy far from their initial one "
+        f"(worst: orbit {worst}, |E - E0|/|E0| = {relative[worst]:.3g}): steps of dt = {dt:g} do not "
+        "resolve their closest approaches, so their states are not the system's trajectories. "
+        "Use a smaller dt, a higher-order method, 'logh' (steps that shrink near the centre) "
+        "or the exact Kepler drift ('kepler', 'wh').",
+        EnergyDriftWarning,
+        stacklevel=_caller_level(),
+    )
+
+
+def _caller_level() -> int:
+    """The `stacklevel` of the first frame outside this package: a warning points at
+    the user's line, however deep in keplerfast it is raised."""
+    import sys
+
+    package = os.path.dirname(__file__)
+    frame, level = sys._getframe(1), 1
+    while frame is not None and os.path.dirname(frame.f_code.co_filename) == package:
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def _blank_after_stops(

@@ -363,7 +363,20 @@ def check_memory(s: Setup, states: np.ndarray, layout: Layout, plan: RunPlan) ->
 def run(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, committed: int,
         checkpoint: "StoreCheckpoint | None" = None) -> "Trajectory":
     """Drives `sim` to `plan.steps`, one window of rows at a time from row `committed`,
-    and finishes the store; returns its Trajectory."""
+    and finishes the store; returns its Trajectory. Warns, as `integrate` does, of
+    orbits whose energy wandered off (`simulation.warn_energy_drift`)."""
+    from .simulation import warn_energy_drift
+
+    dim = sim.system.dim
+    start = sim._engine.states()[:, :dim]
+    traj = _run_windows(sim, plan, path, writer, committed, checkpoint)
+    status = np.array(_core.STATUS_NAMES)[sim._engine.statuses()[0]]
+    warn_energy_drift(sim.system, start, sim._engine.states()[:, :dim], status, sim.dt)
+    return traj
+
+
+def _run_windows(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, committed: int,
+                 checkpoint: "StoreCheckpoint | None" = None) -> "Trajectory":
     from .simulation import _drive, _progress_bar
 
     schedule = plan.schedule

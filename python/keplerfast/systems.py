@@ -79,14 +79,15 @@ class System:
         """The numbers the Rust core builds the system from (None: an optional one left out)."""
         return [(name, getattr(self, name)) for name, _ in self._parameter_names()]
 
-    def _invariants(self, y: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    def _invariants(self, y: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Energy `(...)`, angular momentum `(..., 3)` and energy budget `(...)`."""
         arr = check.float_array("y", y)
         if arr.ndim == 0 or arr.shape[-1] != self.dim:
             raise ValueError(f"y: expected shape (..., {self.dim}), got {arr.shape}")
         batch = arr.shape[:-1]
         flat = np.ascontiguousarray(arr.reshape(-1, self.dim))
-        e, h = _core.invariants(self.name, self._params(), flat)
-        return e.reshape(batch), h.reshape(batch + (3,))
+        e, h, budget = _core.invariants(self.name, self._params(), flat)
+        return e.reshape(batch), h.reshape(batch + (3,)), budget.reshape(batch)
 
     def energy(self, y: ArrayLike) -> FloatArray:
         """The conserved energy of each state `(..., dim)`, shape `(...)`."""

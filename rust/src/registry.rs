@@ -207,7 +207,7 @@ pub trait Configured: Send + Sync {
     fn engine(&self, split: Split, settings: Settings, y: &[f64])
         -> Result<Box<dyn Engine>, Error>;
     /// Energy `(n,)` and angular momentum `(n, 3)` of `n` public states.
-    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]);
+    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64], budget: &mut [f64]);
     /// Bytes the engine of the split holds for `n` states (`engine::engine_bytes`).
     fn engine_bytes(&self, split: Split, n: usize) -> usize;
 }
@@ -260,8 +260,8 @@ impl<S: SplitHamiltonian<N>, const N: usize> Configured for KickDrift<S, N> {
         build(self.0.clone(), settings, y)
     }
 
-    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
-        invariants_of(&self.0, y, energy, h)
+    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64], budget: &mut [f64]) {
+        invariants_of(&self.0, y, energy, h, budget)
     }
 
     fn engine_bytes(&self, _split: Split, n: usize) -> usize {
@@ -269,16 +269,20 @@ impl<S: SplitHamiltonian<N>, const N: usize> Configured for KickDrift<S, N> {
     }
 }
 
-/// Energy and angular momentum of public states of `S`, through the engine's formulas.
+/// Energy, angular momentum and energy budget (`SplitHamiltonian::energy_budget`,
+/// infinite for a system without a centre) of public states of `S`, through the
+/// engine's formulas.
 pub fn invariants_of<S: SplitHamiltonian<N>, const N: usize>(
     sys: &S,
     y: &[f64],
     energy: &mut [f64],
     h: &mut [f64],
+    budget: &mut [f64],
 ) {
     for (i, row) in y.chunks_exact(S::PUBLIC_DIM).enumerate() {
         let b = Block::<N, 1>::from_states(&[sys.from_public(row)]);
         energy[i] = sys.energy(&b.s)[0];
+        budget[i] = sys.energy_budget(&b.s)[0];
         let l = sys.angular_momentum(&b.s);
         for k in 0..3 {
             h[3 * i + k] = l[k][0];
@@ -391,9 +395,9 @@ impl SystemSpec {
         self.configured.engine(split, settings, y)
     }
 
-    /// Energy `(n,)` and angular momentum `(n, 3)` of `n` public states.
-    pub fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
-        self.configured.invariants(y, energy, h)
+    /// Energy `(n,)`, angular momentum `(n, 3)` and energy budget `(n,)` of `n` public states.
+    pub fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64], budget: &mut [f64]) {
+        self.configured.invariants(y, energy, h, budget)
     }
 
     /// Bytes the engine of `method` holds for `n` states while it lives.

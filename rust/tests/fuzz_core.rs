@@ -366,8 +366,9 @@ proptest! {
             // Its invariants of regular states are computable, without a panic.
             let dim = spec.public_dim();
             let y: Vec<f64> = (0..3 * dim).map(|k| 0.3 + 0.1 * k as f64).collect();
-            let (mut e, mut h) = (vec![0.0; 3], vec![0.0; 9]);
-            spec.invariants(&y, &mut e, &mut h);
+            let (mut e, mut h, mut budget) = (vec![0.0; 3], vec![0.0; 9], vec![0.0; 3]);
+            spec.invariants(&y, &mut e, &mut h, &mut budget);
+            prop_assert!(budget.iter().all(|b| *b > 0.0), "{:?}", budget);
             prop_assert!(!spec.methods().is_empty());
         }
     }

@@ -250,14 +250,20 @@ impl PyEngine {
     }
 }
 
-/// Energy `(n,)` and angular momentum `(n, 3)` of `n` states.
+/// Energy `(n,)`, angular momentum `(n, 3)` and energy budget `(n,)` of `n` states: the
+/// budget is the sum of the energy's terms' magnitudes, the scale the engine's energy
+/// checks compare a change with (infinite for a system without a singular centre).
 #[pyfunction]
 fn invariants<'py>(
     py: Python<'py>,
     system: &str,
     params: Params,
     y: PyReadonlyArray2<'py, f64>,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<(
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+)> {
     let spec = spec(system, params)?;
     let n = y.shape()[0];
     if y.shape()[1] != spec.public_dim() {
@@ -268,14 +274,16 @@ fn invariants<'py>(
         )));
     }
     let ys = contiguous(y.as_slice(), "y")?;
-    let (mut e, mut h) = (
+    let (mut e, mut h, mut budget) = (
         zeroed(Some(n), "invariants")?,
         zeroed(n.checked_mul(3), "invariants")?,
+        zeroed(Some(n), "invariants")?,
     );
-    py.detach(|| spec.invariants(ys, &mut e, &mut h));
+    py.detach(|| spec.invariants(ys, &mut e, &mut h, &mut budget));
     Ok((
         PyArray1::from_vec(py, e),
         PyArray1::from_vec(py, h).reshape([n, 3])?,
+        PyArray1::from_vec(py, budget),
     ))
 }
 

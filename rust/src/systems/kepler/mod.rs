@@ -79,10 +79,10 @@ impl Configured for KeplerParams {
         }
     }
 
-    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64]) {
+    fn invariants(&self, y: &[f64], energy: &mut [f64], h: &mut [f64], budget: &mut [f64]) {
         match self.c {
-            None => invariants_of(&Kepler(*self), y, energy, h),
-            Some(_) => invariants_of(&KeplerRelativistic(*self), y, energy, h),
+            None => invariants_of(&Kepler(*self), y, energy, h, budget),
+            Some(_) => invariants_of(&KeplerRelativistic(*self), y, energy, h, budget),
         }
     }
 }
