@@ -126,30 +126,12 @@ def work_precision(ctx: Context) -> dict[str, Any]:
                 curves.append({"label": f"{method} {'compensated' if comp else 'plain'}",
                                "kind": "keplerfast", "method": method, "compensated": comp, "points": pts})
 
-    # refinement: interpolate the N where each competitive curve crosses a level
-    for level in LEVELS:
-        for c in curves:
-            # Judged against its own class: an exact drift's round-off-level points would
-            # rule out refining every splitting without it.
-            best = _best(curves, level, generic_only=not _exact_drift(c["method"]))
-            pts = sorted(c["points"], key=lambda p: p["N"])
-            for lo, hi in zip(pts, pts[1:]):
-                if lo["error"] > level >= hi["error"] and lo["error"] > 0 and hi["error"] > 0:
-                    if best is not None and hi["seconds"] > 2.5 * best[1]["seconds"]:
-                        break
-                    slope = math.log(lo["error"] / hi["error"]) / math.log(hi["N"] / lo["N"])
-                    if slope <= 0:
-                        break
-                    n_star = lo["N"] * (lo["error"] / level) ** (1.0 / slope)
-                    N = int(math.ceil(n_star * 1.08 / 5.0) * 5)
-                    if lo["N"] < N < hi["N"] and all(p["N"] != N for p in pts):
-                        try:
-                            c["points"].append(_point(ctx, y0, periods, c["method"], c["compensated"], N,
-                                                      refined=True))
-                        except Exception:
-                            pass
-                        c["points"].sort(key=lambda p: p["N"])
-                    break
+    # refinement: interpolate the N where each competitive curve crosses a level. Each
+    # curve is judged against its own class: an exact drift's round-off-level points would
+    # rule out refining every splitting without it.
+    refine(curves, LEVELS,
+           lambda c, N: _point(ctx, y0, periods, c["method"], c["compensated"], N, refined=True),
+           generic_only=lambda c: not _exact_drift(c["method"]))
 
     ctx.say()
     table = []
@@ -315,6 +297,35 @@ def work_precision(ctx: Context) -> dict[str, Any]:
                                   of=[km, hm], ratio_of=(km, hm)))
     return {"n": n, "periods": periods, "threads": 1, "curves": curves, "summary": summary,
             "targets": targets, "levels": list(LEVELS)}
+
+
+def refine(curves: list[dict], levels: Any, measure: Any, generic_only: Any = lambda c: False) -> None:
+    """Add to each keplerfast curve that crosses a level between two grid points the point
+    at the N a power law through them puts just past the level (`measure(curve, N)` makes
+    it), unless the curve is already over 2.5x slower there than the fastest point of its
+    class (`generic_only(curve)`: of the methods without an exact drift) at that level."""
+    for level in levels:
+        for c in curves:
+            if c["kind"] != "keplerfast":
+                continue
+            best = _best(curves, level, generic_only=generic_only(c))
+            pts = sorted(c["points"], key=lambda p: p["N"])
+            for lo, hi in zip(pts, pts[1:]):
+                if lo["error"] > level >= hi["error"] and lo["error"] > 0 and hi["error"] > 0:
+                    if best is not None and hi["seconds"] > 2.5 * best[1]["seconds"]:
+                        break
+                    slope = math.log(lo["error"] / hi["error"]) / math.log(hi["N"] / lo["N"])
+                    if slope <= 0:
+                        break
+                    n_star = lo["N"] * (lo["error"] / level) ** (1.0 / slope)
+                    N = int(math.ceil(n_star * 1.08 / 5.0) * 5)
+                    if lo["N"] < N < hi["N"] and all(p["N"] != N for p in pts):
+                        try:
+                            c["points"].append(measure(c, N))
+                        except Exception:  # a failed refinement leaves the grid points
+                            pass
+                        c["points"].sort(key=lambda p: p["N"])
+                    break
 
 
 def _candidates(curves: list[dict], level: float, k: int) -> list[tuple[dict, dict]]:

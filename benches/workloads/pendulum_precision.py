@@ -30,7 +30,7 @@ from peers import pendulum_peers as pp
 from peers.timing import measure
 
 from . import register
-from .accuracy import _best, _candidates, chosen_methods, draw_curves
+from .accuracy import _best, _candidates, chosen_methods, draw_curves, refine
 from .common import Context, Meas, faster, fmt_e, fmt_s, timed
 
 PERIOD = 2.0 * math.pi
@@ -84,6 +84,14 @@ def _time(system, y0, method: str, comp: bool, N: int, periods: int, *, repeats:
                 info={"method": method, "compensated": comp, "N": N, "orbits_not_ok": bad})
 
 
+def _point(system, y0, method: str, comp: bool, N: int, periods: int, quick: bool,
+           refined: bool = False) -> dict[str, Any]:
+    m = _time(system, y0, method, comp, N, periods, repeats=1 if quick else None)
+    return {"N": N, "dt": PERIOD / N, "steps": periods * N, "seconds": m.seconds, "spread": m.spread,
+            "repeats": m.repeats, "error": m.max_energy_error, "orbits_not_ok": m.info["orbits_not_ok"],
+            "refined": refined}
+
+
 def _peer_meas(res, label: str, scale: float = 1.0) -> Meas:
     t = res.timing
     return Meas(label=label, code=res.name, n=int(res.n * scale), steps=1, dt=res.dt, **timed(t, scale),
@@ -101,20 +109,22 @@ def _sweep(ctx: Context, kind: str, system, y0, periods: int) -> dict[str, Any]:
             for N in GRID:
                 if pts and pts[-1]["seconds"] * N / pts[-1]["N"] > cap:
                     break
-                m = _time(system, y0, method, comp, N, periods, repeats=1 if ctx.quick else None)
-                e = m.max_energy_error
-                pts.append({"N": N, "dt": PERIOD / N, "steps": periods * N, "seconds": m.seconds,
-                            "spread": m.spread, "repeats": m.repeats, "error": e,
-                            "orbits_not_ok": m.info["orbits_not_ok"]})
+                pts.append(_point(system, y0, method, comp, N, periods, ctx.quick))
+                e = pts[-1]["error"]
                 if e is None or not math.isfinite(e) or e <= STOP_ERROR:
                     break
                 if len(pts) >= 2 and e < 1e-9 and e > pts[-2]["error"] / 1.5:
                     break
             curves.append({"label": f"{method} {'compensated' if comp else 'plain'}", "kind": "keplerfast",
                            "method": method, "compensated": comp, "points": pts})
-    rows = [[c["label"], f"P/{p['N']}", fmt_s(p["seconds"]), str(p["repeats"]), fmt_e(p["error"])]
+    # the N at which each competitive curve crosses a level, between two grid points
+    refine(curves, LEVELS, lambda c, N: _point(system, y0, c["method"], c["compensated"], N, periods,
+                                               ctx.quick, refined=True))
+    rows = [[c["label"], f"P/{p['N']}" + (" *" if p["refined"] else ""), fmt_s(p["seconds"]),
+             str(p["repeats"]), fmt_e(p["error"])]
             for c in curves for p in c["points"]]
     ctx.table([f"keplerfast ({kind})", "dt", "time", "reps", "max|dE/E|"], rows)
+    ctx.say("  (* = refined point: N interpolated to just reach a reported level)")
 
     heyoka: dict[float, Meas] = {}
     hcurve = {"label": "heyoka batch", "kind": "heyoka", "points": []}
