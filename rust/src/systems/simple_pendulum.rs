@@ -64,6 +64,9 @@ impl SplitHamiltonian<2> for SimplePendulum {
 
     const FORCE_GRADIENT: bool = true;
 
+    /// The lane sine fills 512-bit units (measured ~20% faster than 256 bits).
+    const WIDE: bool = true;
+
     /// F = k sin θ with k = −g/l, so G = d(F²)/dθ = 2k cos θ F.
     #[inline(always)]
     fn force_gradient<const L: usize>(
@@ -76,6 +79,31 @@ impl SplitHamiltonian<2> for SimplePendulum {
         let cos = lane_math::cos(&b.s[0]);
         for l in 0..L {
             grad[1][l] = k2 * cos[l] * rate[1][l];
+        }
+    }
+
+    /// The default's arithmetic with one sine-cosine pass for both the force and its
+    /// gradient (the default takes them in two).
+    #[inline(always)]
+    fn rate_gradient_kick_drift<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<2, L>,
+        rate: &mut [Lanes<L>; 2],
+        h_kick: f64,
+        h_grad: f64,
+        h_drift: Option<f64>,
+    ) {
+        let k = -self.g / self.length;
+        let k2 = 2.0 * k;
+        let (sin, cos) = lane_math::sin_cos(&b.s[0]);
+        let (s, c) = (&mut b.s[1], &mut b.comp[1]);
+        for l in 0..L {
+            rate[1][l] = k * sin[l];
+            let grad = k2 * cos[l] * rate[1][l];
+            U::add(&mut s[l], &mut c[l], h_kick * rate[1][l] + h_grad * grad);
+        }
+        if let Some(h) = h_drift {
+            self.drift::<U, L>(b, h);
         }
     }
 
