@@ -248,6 +248,24 @@ def test_near_polar_motion_is_regular(p_phi: float, method: str) -> None:
     assert abs(traj.y[-1, 1]) == pytest.approx(np.pi * passes, abs=0.1)
 
 
+@pytest.mark.parametrize("method", ["yoshida4", "yoshida8", "kahanli8", "blanesmoan6", "omelyan6", "bcm8p"])
+@pytest.mark.parametrize("p_phi", [1e-6, -1e-9])
+def test_the_azimuth_keeps_its_branch_through_backward_drifts(method: str, p_phi: float) -> None:
+    # These compositions drift backwards in some stages, and near the pole one drift can
+    # carry the azimuth across two quadrants (about π): its branch must follow the turn's
+    # true direction, p_φ times the drift's sign. The continuous φ then moves by about π
+    # per pass, one way, as the leapfrog at a fine step says.
+    theta0 = 1.0
+    y0 = [theta0, 0.3, 0.0, p_phi / (SP.mass * SP.length**2 * np.sin(theta0) ** 2)]
+    traj = kf.integrate(SP, y0, 0.02, 2000, method=method, save_every=1)
+    assert traj.status == "ok"
+    phi = traj.y[:, 1]
+    assert np.abs(np.diff(phi)).max() < np.pi + 0.1
+    assert (np.sign(p_phi) * np.diff(phi)).min() > -1e-9
+    fine = kf.integrate(SP, y0, 1e-3, 40_000, method="leapfrog").final
+    assert phi[-1] == pytest.approx(fine[1], abs=0.2)
+
+
 @pytest.mark.parametrize("compensated", [True, False])
 def test_near_polar_motion_stays_bounded_over_many_swings(compensated: bool) -> None:
     # 200 swings passing ~1e-9 l from the pole: round-off must not accumulate into the

@@ -10,10 +10,12 @@
 //!   gravity acceleration projected on the tangent plane at r.
 //!
 //! Both conserve p_φ = m (x vy − y vx) and both are exact flows, so every composition
-//! applies. The last slot accumulates the azimuth across drifts (the wrapped change of
-//! atan2(y, x)), so the public φ is continuous, not confined to (−π, π].
+//! applies. The last slot keeps the azimuth's branch, so that the public φ is continuous,
+//! not confined to (−π, π]: each drift adds π/2 per quadrant boundary the position
+//! crossed, which keeps the slot within π/2 of the true azimuth (plus its initial
+//! offset) without an atan2 per step; the public φ is atan2(y, x) on the slot's branch.
 
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use nalgebra::Vector2;
 
@@ -52,6 +54,48 @@ fn wrap(d: f64) -> f64 {
         d - TAU
     } else if d < -PI {
         d + TAU
+    } else {
+        d
+    }
+}
+
+/// The quadrant of the azimuth of (x, y), 0 to 3 counter-clockwise from the +x axis,
+/// each one half-open, [k π/2, (k + 1) π/2); written with selects, so it vectorises.
+#[inline(always)]
+fn quadrant(x: f64, y: f64) -> f64 {
+    let lower = y < 0.0 || (y == 0.0 && x < 0.0);
+    let upper_q = if x > 0.0 { 0.0 } else { 1.0 };
+    let lower_q = if x < 0.0 { 2.0 } else { 3.0 };
+    if lower {
+        lower_q
+    } else {
+        upper_q
+    }
+}
+
+/// The quarter turns from quadrant `before` to quadrant `after` of a drift, whose
+/// azimuth turns by less than π one way, the sign of `direction`: −1, 0 or 1, or ±2 in
+/// that direction (a zero direction, a planar swing through the pole, keeps the raw
+/// difference, so that a crossing back undoes it).
+#[inline(always)]
+fn quarter_turns(before: f64, after: f64, direction: f64) -> f64 {
+    let d = after - before;
+    let d = if d > 2.0 {
+        d - 4.0
+    } else if d < -2.0 {
+        d + 4.0
+    } else {
+        d
+    };
+    let half_turn = if direction > 0.0 {
+        2.0
+    } else if direction < 0.0 {
+        -2.0
+    } else {
+        d
+    };
+    if d.abs() == 2.0 {
+        half_turn
     } else {
         d
     }
@@ -109,9 +153,9 @@ impl SplitHamiltonian<7> for SphericalPendulum {
         let r2 = meridian.norm_squared();
         let (phi, rho_dot, phi_dot) = if rho > 0.0 {
             let outward = horizontal / rho;
-            // The azimuth of the position, on the branch the accumulated slot tracks
-            // (they agree to round-off under the splittings; rk4 integrates the slot
-            // through the singular φ̇ = p_φ/(m ρ²), so the position has the last word).
+            // The azimuth of the position, on the branch the slot tracks (the splittings
+            // keep the slot within π/2 of it; rk4 integrates the slot through the
+            // singular φ̇ = p_φ/(m ρ²)), so the position has the last word.
             let phi = phi_acc + wrap((yy.atan2(x) - phi_acc).rem_euclid(TAU));
             (
                 phi,
@@ -156,6 +200,7 @@ impl SplitHamiltonian<7> for SphericalPendulum {
     fn drift<U: Update, const L: usize>(&self, b: &mut Block<7, L>, h: f64) {
         // The rotation angles first, so that their sines are taken over whole lanes.
         let mut omega2 = [0.0; L];
+        let mut alpha = [0.0; L];
         let mut half_alpha = [0.0; L];
         for l in 0..L {
             let s = &b.s;
@@ -164,34 +209,36 @@ impl SplitHamiltonian<7> for SphericalPendulum {
             // exact rotation, which keeps |r| where round-off left it. With l, a radius
             // off by ε would be mixed into the velocity and grow step by step.
             omega2[l] = v2 / (s[0][l] * s[0][l] + s[1][l] * s[1][l] + s[2][l] * s[2][l]);
-            half_alpha[l] = 0.5 * (omega2[l].sqrt() * h);
+            alpha[l] = omega2[l].sqrt() * h;
+            half_alpha[l] = 0.5 * alpha[l];
         }
         let (sin_half, cos_half) = lane_math::sin_cos(&half_alpha);
         for l in 0..L {
             let r: [f64; 3] = std::array::from_fn(|i| b.s[i][l]);
             let v: [f64; 3] = std::array::from_fn(|i| b.s[3 + i][l]);
-            let alpha = omega2[l].sqrt() * h;
             // r' = r cos α + v sin α/ω, v' = v cos α − r ω sin α, as increments:
             // cos α − 1 = −2 sin²(α/2) keeps the small rotations of small steps exact.
-            let (sh, ch) = (sin_half[l], cos_half[l]);
+            let (sh, ch, a) = (sin_half[l], cos_half[l], alpha[l]);
             let cos_m1 = -2.0 * sh * sh;
-            let sin_over_omega = if alpha.abs() < SMALL_ANGLE {
-                h * (1.0 - alpha * alpha / 6.0)
-            } else {
-                h * (2.0 * sh * ch / alpha)
-            };
+            // A select, not a branch, so that the loop vectorises (the quotient of a
+            // lane at rest, 0/0, is computed and dropped).
+            let taylor = h * (1.0 - a * a / 6.0);
+            let quotient = h * (2.0 * sh * ch / a);
+            let sin_over_omega = if a.abs() < SMALL_ANGLE { taylor } else { quotient };
             let omega_sin = omega2[l] * sin_over_omega;
-            let azimuth_before = r[1].atan2(r[0]);
+            let quadrant_before = quadrant(r[0], r[1]);
+            // The drift keeps p_φ, so the azimuth turns one way all through it: that of
+            // p_φ, or the other for a step backwards (the negative drifts of a
+            // composition).
+            let direction = (r[0] * v[1] - r[1] * v[0]) * h;
             for i in 0..3 {
                 let (sr, cr) = (&mut b.s[i][l], &mut b.comp[i][l]);
                 U::add(sr, cr, r[i] * cos_m1 + v[i] * sin_over_omega);
                 let (sv, cv) = (&mut b.s[3 + i][l], &mut b.comp[3 + i][l]);
                 U::add(sv, cv, v[i] * cos_m1 - r[i] * omega_sin);
             }
-            // A drift turns r by |α| < π (any step that resolves the swing), so the
-            // azimuth turns by less than π and its wrapped change is the true one.
-            let turned = wrap(b.s[1][l].atan2(b.s[0][l]) - azimuth_before);
-            U::add(&mut b.s[PHI][l], &mut b.comp[PHI][l], turned);
+            let turned = quarter_turns(quadrant_before, quadrant(b.s[0][l], b.s[1][l]), direction);
+            U::add(&mut b.s[PHI][l], &mut b.comp[PHI][l], FRAC_PI_2 * turned);
         }
     }
 
