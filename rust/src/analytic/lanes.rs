@@ -44,8 +44,9 @@
 //! * A bound drift longer than half a period is first reduced modulo the period, exactly
 //!   but for the period's own rounding (`reduce_bound_times`), so drifts and
 //!   `propagate_kepler` over many periods stay in the lane form.
-//! * A lane outside the range this form covers (a far hyperbolic arc, a scale that would
-//!   under- or overflow, a radial plunge to `r = 0`), or one not converged within
+//! * A lane outside the range this form covers (a far hyperbolic arc, a hyperbolic arc
+//!   that starts far out inbound, a scale that would under- or overflow, a radial plunge
+//!   to `r = 0`), or one not converged within
 //!   `MAX_ITER`, is handed to the scalar `universal` solver alone, with its time as
 //!   given; it has a far-hyperbolic form and bisection, and reports the lane's own error.
 
@@ -405,7 +406,16 @@ fn solve<const L: usize>(
             & out.g[l].is_finite()
             & out.fdot[l].is_finite()
             & out.gdot_minus_1[l].is_finite();
-        solved[l] = active[l] & done[l] & (rr > 0.0) & finite;
+        // A hyperbolic arc that starts inbound with |H0| > 0.35 (tanh |H0| = |e sinh H0| /
+        // e cosh H0 > 1/3) and reaches |beta| s² > 2.5: there eta G2 and zeta G3 grow like
+        // e^(2|H0|) and cancel in Kepler's equation and in g (measured: 162 eps |r| at a
+        // conditioning of 2); the scalar solver's hyperbolic-anomaly form has no such sum.
+        let e_sinh_h0 = eta[l] * beta[l].abs().sqrt() / gm;
+        let far_inbound = (beta[l] < 0.0)
+            & (h[l] * eta[l] < 0.0)
+            & (3.0 * e_sinh_h0.abs() > zeta[l] / gm)
+            & (beta[l] * (root_s[l] * root_s[l]) < -Z_SERIES);
+        solved[l] = active[l] & done[l] & (rr > 0.0) & finite & !far_inbound;
     }
     // Apart from the loop above, so that it runs on whole vectors.
     for l in 0..L {
