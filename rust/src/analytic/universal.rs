@@ -98,6 +98,8 @@ use std::f64::consts::{PI, TAU};
 
 use nalgebra::Vector3;
 
+use super::dd::Dd;
+
 /// Lagrange coefficients of the Kepler flow over time t, written so that the
 /// increments are accurate (f-1 and gdot-1 are computed directly, never as f - 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -584,6 +586,41 @@ fn solve(o: &Orbit, tau: f64, mt: f64) -> Result<(Root, u32), SolverError> {
     Err(SolverError::NoConvergence)
 }
 
+/// `beta`, `zeta`, `eta`, the time unit and its inverse in the solver's units, each
+/// correctly rounded from the state (formed in double-double), when every magnitude lies
+/// well inside the range where double-double products cannot overflow.
+///
+/// Why: in plain doubles each of them carries the roundings of the unit changes (`|r0|`,
+/// its square root, their products), which act like perturbations of the input several
+/// ulp in size, and near `e = 1` the plain `2 - |v0|²` keeps only an absolute eps of
+/// `beta`. (Measured on far hyperbolas, 10^4 drifts of up to 1000 sqrt(q³/GM): worst
+/// 13.5 -> 12.6 eps |r|; the rest of that error is still to be found.)
+fn units_dd(gm: f64, r0: &Vector3<f64>, v0: &Vector3<f64>) -> Option<(f64, f64, f64, f64, f64)> {
+    let within = |x: f64| (1e-100..=1e100).contains(&x);
+    let (rr, vv) = (r0.norm_squared(), v0.norm_squared());
+    if !(within(gm) && within(rr) && (within(vv) || vv == 0.0)) {
+        return None;
+    }
+    let dot = |a: &Vector3<f64>, b: &Vector3<f64>| {
+        Dd::prod(a[0], b[0])
+            .add(Dd::prod(a[1], b[1]))
+            .add(Dd::prod(a[2], b[2]))
+    };
+    let r0n = dot(r0, r0).sqrt();
+    // |v0|² / vc², vc² = gm / |r0|
+    let vv = dot(v0, v0).mul(r0n).div_f(gm);
+    let eta = dot(r0, v0).div(r0n.mul_f(gm).sqrt());
+    let time_unit = r0n.mul(r0n.div_f(gm).sqrt());
+    let itime_unit = Dd::new(1.0).div(time_unit);
+    Some((
+        Dd::new(2.0).sub(vv).hi,
+        vv.add_f(-1.0).hi,
+        eta.hi,
+        time_unit.hi,
+        itime_unit.hi,
+    ))
+}
+
 /// r(t) = r0 + f_minus_1*r0 + g*v0 ; v(t) = v0 + fdot*r0 + gdot_minus_1*v0
 pub fn lagrange_coefficients(
     gm: f64,
@@ -637,10 +674,13 @@ pub(crate) fn lagrange_with_iterations(
         vv = vs.norm_squared();
         eta = (r0v * ir0).dot(&vs);
     }
-    let beta = 2.0 - vv;
-    let zeta = vv - 1.0; // = 1 - beta
-    let time_unit = r0n * ivc;
-    let itime_unit = vc * ir0;
+    let mut beta = 2.0 - vv;
+    let mut zeta = vv - 1.0; // = 1 - beta
+    let mut time_unit = r0n * ivc;
+    let mut itime_unit = vc * ir0;
+    if let Some(u) = units_dd(gm, &r0v, &v0v) {
+        (beta, zeta, eta, time_unit, itime_unit) = u;
+    }
     if !(vv.is_finite()
         && eta.is_finite()
         && time_unit.is_finite()
