@@ -67,6 +67,9 @@ const Z_SERIES: f64 = 2.5;
 /// with e² below `SERIES_E2` (near-parabolic arcs of small travel can still be long).
 const SERIES_TRAVEL: f64 = 1.0;
 const SERIES_E2: f64 = 0.998;
+/// The ratio of Kepler's equation's terms to the time beyond which a lane's increments
+/// are formed in double-double throughout (`dd_increments`).
+const CANCELLATION: f64 = 4.0;
 /// The scale window in which no intermediate can under- or overflow (checked per lane).
 const SCALE_MIN: f64 = 1e-100;
 const SCALE_MAX: f64 = 1e100;
@@ -465,9 +468,11 @@ pub struct LaneIncrements<const L: usize> {
 ///   double-double, `|r0|` (of the compensated state), `G1 = s - beta G3` (for
 ///   `|beta s²| <= 2.5`; exact identity, the small `beta G3` in double), `g = r0 G1 + ...`
 ///   and `fdot = -gm G1 / (r0 r)`; `f - 1` and `gdot - 1` are second order in the step;
-/// * a drift that ends (or starts) much closer in: everything from the compensated state
-///   in double-double (`dd_increments`), so the cancellation in `f r0 + g v0` costs
-///   nothing. Scalar, and only for such lanes.
+/// * a drift that ends (or starts) much closer in, or whose Kepler equation's terms
+///   exceed the time `CANCELLATION` times over (an arc through the pericentre from far
+///   out): everything from the compensated state in double-double (`dd_increments`), so
+///   the cancellation in `f r0 + g v0`, in `g` and in the root costs nothing. Scalar, and
+///   only for such lanes.
 #[inline(always)]
 pub fn kepler_drift<const L: usize>(
     gm: f64,
@@ -486,7 +491,15 @@ pub fn kepler_drift<const L: usize>(
         std::array::from_fn(|l| matches!(flow.status[l], LaneStatus::Lanes { .. }));
     let wide: [bool; L] = std::array::from_fn(|l| {
         let (r0, r_end) = (roots.r0[l], roots.r_end[l]);
-        lanes_form[l] && !(r_end >= 0.25 * r0 && r_end <= 4.0 * r0)
+        // Kepler's equation's terms against their sum, the time: an arc through the
+        // pericentre from far out (near-parabolic or hyperbolic) cancels them many times
+        // over, and its root and `g` with them (measured: up to 50 eps |r| at a
+        // conditioning of 7); in double-double that costs nothing.
+        let terms = (r0 * roots.s[l]).abs()
+            + (roots.eta[l] * roots.g[2][l]).abs()
+            + (roots.zeta[l] * roots.g[3][l]).abs();
+        let cancels = terms > CANCELLATION * roots.h[l].abs();
+        lanes_form[l] && (!(r_end >= 0.25 * r0 && r_end <= 4.0 * r0) || cancels)
     });
     // Selects, not branches, below: this loop is vectorised.
     for l in 0..L {
@@ -561,8 +574,8 @@ fn stumpff_dd(z: Dd) -> (Dd, Dd) {
 }
 
 /// The increments of lane `l` with every quantity in double-double, from the compensated
-/// state, at the root `s`: for drifts whose radius changes by more than 4× (see
-/// [`kepler_drift`]).
+/// state, at the root `s`: for drifts whose radius changes by more than 4×, or whose
+/// Kepler equation cancels (see [`kepler_drift`]).
 #[cold]
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
