@@ -29,20 +29,20 @@ def random_state(rng: np.random.Generator, e: float, q: float = 1.0, gm: float =
                                   rng.uniform(0, 2 * math.pi), nu)
 
 
-# (name, eccentricity range, time range, tolerance in eps |r| with the time in periods N:
-#  the measured worst case of 300 pairs each, times ~2; the reduction of a long time modulo
-#  the period carries the period's own rounding, so that error grows like N)
+# (name, eccentricity range, time range in periods; None: |t| <= 20 sqrt(q³/GM)). Each drift
+# is within 4 eps |r| beyond twice the problem's conditioning (the effect of 1-ulp input
+# perturbations, estimated by the long-double reference): measured, at most 0.94 times it.
 REGIMES = [
-    ("ellipse, half a period", (0.0, 0.7), 0.5, lambda n: 24.0),
-    ("ellipse, many periods", (0.0, 0.7), 100.0, lambda n: 24.0 + 150.0 * n),
-    ("eccentric ellipse", (0.9, 0.999), 0.5, lambda n: 600.0),
-    ("near-parabolic", (1.0 - 1e-6, 1.0 + 1e-6), None, lambda n: 24.0),
-    ("hyperbola", (1.1, 5.0), None, lambda n: 400.0),
+    ("ellipse, half a period", (0.0, 0.7), 0.5),
+    ("ellipse, many periods", (0.0, 0.7), 100.0),
+    ("eccentric ellipse", (0.9, 0.999), 0.5),
+    ("near-parabolic", (1.0 - 1e-6, 1.0 + 1e-6), None),
+    ("hyperbola", (1.1, 5.0), None),
 ]
 
 
-@pytest.mark.parametrize("name,e_range,periods,tolerance", REGIMES, ids=[r[0] for r in REGIMES])
-def test_the_drift_matches_an_extended_precision_reference(name, e_range, periods, tolerance) -> None:
+@pytest.mark.parametrize("name,e_range,periods", REGIMES, ids=[r[0] for r in REGIMES])
+def test_the_drift_matches_an_extended_precision_reference(name, e_range, periods) -> None:
     rng = np.random.default_rng(zlib.crc32(name.encode()))
     for _ in range(40):
         e = rng.uniform(*e_range)
@@ -50,13 +50,15 @@ def test_the_drift_matches_an_extended_precision_reference(name, e_range, period
         if e < 1.0 and periods is not None:
             period = 2 * math.pi * (1.0 / (1.0 - e)) ** 1.5
             t = rng.uniform(-periods, periods) * period
-            n = abs(t) / period
         else:
-            t, n = rng.uniform(-20.0, 20.0), 0.0
+            t = rng.uniform(-20.0, 20.0)
         got = kf.propagate_kepler(1.0, y0, t)
         ref = np.array(flow(1.0, y0, t))
-        error = np.linalg.norm(got[:3] - ref[:3]) / (EPS * np.linalg.norm(ref[:3]))
-        assert error <= tolerance(n), f"{name}: e = {e!r}, t = {t!r}: {error:.1f} eps |r|"
+        scale = EPS * np.linalg.norm(ref[:3])
+        conditioning = flow_ld(1.0, y0[None], np.array([t]), sensitivity=True)[1][0] / scale
+        error = np.linalg.norm(got[:3] - ref[:3]) / scale
+        assert error <= 4.0 + 2.0 * conditioning, (
+            f"{name}: e = {e!r}, t = {t!r}: {error:.1f} eps |r| at a conditioning of {conditioning:.1f}")
 
 
 # The 10^5-pair sample against the long-double reference: (name, eccentricities, time
@@ -108,24 +110,24 @@ def test_the_long_double_reference_agrees_with_mpmath(name, eccentricities, span
         assert float(np.linalg.norm(ref[k, :3] - exact[:3])) <= 0.01 * scale + sensitivity[k] / 256, name
 
 
-# Bound per regime, in eps |r|: within `flat` of the reference outright, or within 4 beyond
-# `k` times the problem's conditioning (a double-precision solver sees its input's r0 and
-# beta rounded; for 1 - e -> 0 and for many periods that conditioning is far above 4).
-# Set from the measured worst case of each regime's 10^4 pairs (k needed: P/10 1.2, half a
-# period 1.6, 100 periods 1.0, e 0.7-0.9 2.6, e 0.9-0.999 2.5, 1 - e small 2.4,
-# near-parabolic 8, hyperbola near 1 11); far hyperbolas (scalar solver, 162 eps |r| at a
-# conditioning of 2) get a flat bound.
+# Bound per regime, in eps |r|: within 4 of the reference beyond `k` times the problem's
+# conditioning (a double-precision solver sees its input rounded; for 1 - e -> 0 and for
+# many periods that conditioning is far above 4). `k` is the measured worst case of each
+# regime's 10^4 pairs, rounded up: P/10 0.68, half a period 1.84, 100 periods 0.68,
+# e 0.7-0.9 2.66, e 0.9-0.999 0.90, 1 - e small 1.00, near-parabolic 0.89, hyperbola near
+# 1 2.20, far hyperbola 8.0 (12 eps |r| at a conditioning of 1, drifts of hundreds of
+# sqrt(q³/GM) in the scalar solver's hyperbolic form: a solver error still left).
 PAIR_BOUNDS = {
-    "drift steps P/137.3, e < 0.9": (4.0, 0.0),
-    "drift steps P/10, e < 0.9": (4.0, 2.0),
-    "ellipse e < 0.7, half a period": (4.0, 2.0),
-    "ellipse e < 0.7, 100 periods": (4.0, 2.0),
-    "ellipse e 0.7 to 0.9": (4.0, 4.0),
-    "ellipse e 0.9 to 0.999": (4.0, 4.0),
-    "ellipse 1 - e 1e-8 to 1e-3": (4.0, 4.0),
-    "near-parabolic |e - 1| < 1e-6": (4.0, 12.0),
-    "hyperbola e 1 + 1e-6 to 1.1": (4.0, 16.0),
-    "hyperbola e 1.1 to 100": (240.0, 0.0),
+    "drift steps P/137.3, e < 0.9": 0.0,
+    "drift steps P/10, e < 0.9": 1.0,
+    "ellipse e < 0.7, half a period": 2.0,
+    "ellipse e < 0.7, 100 periods": 1.0,
+    "ellipse e 0.7 to 0.9": 3.0,
+    "ellipse e 0.9 to 0.999": 1.5,
+    "ellipse 1 - e 1e-8 to 1e-3": 1.5,
+    "near-parabolic |e - 1| < 1e-6": 1.5,
+    "hyperbola e 1 + 1e-6 to 1.1": 3.0,
+    "hyperbola e 1.1 to 100": 9.0,
 }
 
 
@@ -133,9 +135,9 @@ PAIR_BOUNDS = {
 def test_the_drift_over_ten_thousand_pairs_per_regime(name, eccentricities, span) -> None:
     y0, t = pair_sample(name, eccentricities, span)
     error, conditioning = position_errors(y0, t)
-    flat, k = PAIR_BOUNDS[name]
+    k = PAIR_BOUNDS[name]
     worst = np.argmax(error - k * conditioning)
-    assert np.all(error <= flat + k * conditioning), (
+    assert np.all(error <= 4.0 + k * conditioning), (
         f"{name}: {error[worst]:.1f} eps |r| with conditioning {conditioning[worst]:.1f}; "
         f"{np.mean(error <= 4.0):.1%} of the pairs within 4 eps |r|")
 
