@@ -53,7 +53,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use super::dd::{two_prod, Dd};
+use super::dd::{two_prod, two_sum, Dd};
 use super::universal::{self, LagrangeCoefficients, SolverError};
 use crate::lanes::Lanes;
 
@@ -204,7 +204,7 @@ pub fn kepler_flow_times<const L: usize>(
     r: &[Lanes<L>; 3],
     v: &[Lanes<L>; 3],
 ) -> LaneFlow<L> {
-    solve(gm, h, r, v).0
+    solve(gm, h, r, v, true).0
 }
 
 /// What the lane iteration leaves for the increments: the root and the orbit's constants.
@@ -226,6 +226,7 @@ fn solve<const L: usize>(
     h: &Lanes<L>,
     r: &[Lanes<L>; 3],
     v: &[Lanes<L>; 3],
+    pericentre: bool,
 ) -> (LaneFlow<L>, Roots<L>) {
     let r0: Lanes<L> =
         lanes(|l| (r[0][l] * r[0][l] + r[1][l] * r[1][l] + r[2][l] * r[2][l]).sqrt());
@@ -376,31 +377,44 @@ fn solve<const L: usize>(
         status: [LaneStatus::Lanes { iterations: 0 }; L],
     };
     let mut r_ends = [0.0; L];
+    for l in 0..L {
+        let (g1, g2) = (root_g[1][l], root_g[2][l]);
+        r_ends[l] = r0[l] + eta[l] * g1 + zeta[l] * g2;
+        out.f_minus_1[l] = -gm * g2 / r0[l];
+        out.g[l] = r0[l] * g1 + eta[l] * g2;
+    }
+    // |r| for fdot and gdot - 1: the solver's, but towards a pericentre (see
+    // `accurate_radius`), computed only for the lanes that need it.
+    let mut rrs = r_ends;
+    let inward: [bool; L] = std::array::from_fn(|l| r_ends[l] < 0.5 * r0[l]);
+    if inward.iter().any(|&c| c) {
+        for l in 0..L {
+            if inward[l] {
+                rrs[l] = accurate_radius(r, v, l, out.f_minus_1[l], out.g[l]);
+            }
+        }
+    }
     let mut solved = [false; L];
     for l in 0..L {
         let (g0, g1, g2) = (root_g[0][l], root_g[1][l], root_g[2][l]);
-        let r_end = r0[l] + eta[l] * g1 + zeta[l] * g2;
-        r_ends[l] = r_end;
-        let f_minus_1 = -gm * g2 / r0[l];
-        let g = r0[l] * g1 + eta[l] * g2;
-        let rr = accurate_radius(r, v, l, f_minus_1, g, r0[l], r_end);
-        out.f_minus_1[l] = f_minus_1;
-        out.g[l] = g;
+        let rr = rrs[l];
         out.fdot[l] = -gm * g1 / (r0[l] * rr);
         out.gdot_minus_1[l] = -gm * g2 / rr;
-        // A drift of at most half a period passes at most one pericentre, where r·v
-        // turns from negative to positive (in the direction of time).
-        let sigma_end = eta[l] * g0 + zeta[l] * g1;
-        let passed_reduced = h[l] * eta[l] < 0.0 && h[l] * sigma_end >= 0.0;
-        let passed = passed_after_periods(periods[l], h[l], passed_reduced);
-        let hx = r[1][l] * v[2][l] - r[2][l] * v[1][l];
-        let hy = r[2][l] * v[0][l] - r[0][l] * v[2][l];
-        let hz = r[0][l] * v[1][l] - r[1][l] * v[0][l];
-        let h2 = hx * hx + hy * hy + hz * hz;
-        // q = h²/(gm (1 + e)), e² = 1 - beta h²/gm².
-        let e = (1.0 - beta[l] * h2 / (gm * gm)).max(0.0).sqrt();
-        let q = h2 / (gm * (1.0 + e));
-        out.pericentre_r2[l] = if passed { q * q } else { f64::INFINITY };
+        if pericentre {
+            // A drift of at most half a period passes at most one pericentre, where r·v
+            // turns from negative to positive (in the direction of time).
+            let sigma_end = eta[l] * g0 + zeta[l] * g1;
+            let passed_reduced = h[l] * eta[l] < 0.0 && h[l] * sigma_end >= 0.0;
+            let passed = passed_after_periods(periods[l], h[l], passed_reduced);
+            let hx = r[1][l] * v[2][l] - r[2][l] * v[1][l];
+            let hy = r[2][l] * v[0][l] - r[0][l] * v[2][l];
+            let hz = r[0][l] * v[1][l] - r[1][l] * v[0][l];
+            let h2 = hx * hx + hy * hy + hz * hz;
+            // q = h²/(gm (1 + e)), e² = 1 - beta h²/gm².
+            let e = (1.0 - beta[l] * h2 / (gm * gm)).max(0.0).sqrt();
+            let q = h2 / (gm * (1.0 + e));
+            out.pericentre_r2[l] = if passed { q * q } else { f64::INFINITY };
+        }
         let finite = out.f_minus_1[l].is_finite()
             & out.g[l].is_finite()
             & out.fdot[l].is_finite()
@@ -458,6 +472,11 @@ pub struct LaneIncrements<const L: usize> {
 /// * a drift that ends (or starts) much closer in: everything from the compensated state
 ///   in double-double (`dd_increments`), so the cancellation in `f r0 + g v0` costs
 ///   nothing. Scalar, and only for such lanes.
+///
+/// `pericentre`: whether to find the pericentre each lane passes (`pericentre_r2`, the
+/// integrators' collision check; else it stays infinite but for lanes the scalar solver
+/// took): `propagate_kepler` has no use for it, and it costs a square root and two
+/// divisions per lane.
 #[inline(always)]
 pub fn kepler_drift<const L: usize>(
     gm: f64,
@@ -466,8 +485,9 @@ pub fn kepler_drift<const L: usize>(
     v: &[Lanes<L>; 3],
     cr: &[Lanes<L>; 3],
     cv: &[Lanes<L>; 3],
+    pericentre: bool,
 ) -> (LaneFlow<L>, LaneIncrements<L>) {
-    let (flow, roots) = solve(gm, h, r, v);
+    let (flow, roots) = solve(gm, h, r, v, pericentre);
     let mut inc = LaneIncrements {
         hi: [[0.0; L]; 6],
         lo: [[0.0; L]; 6],
@@ -478,14 +498,25 @@ pub fn kepler_drift<const L: usize>(
         let (r0, r_end) = (roots.r0[l], roots.r_end[l]);
         lanes_form[l] && !(r_end >= 0.25 * r0 && r_end <= 4.0 * r0)
     });
-    // Selects, not branches, below: this loop is vectorised.
+    // Selects, not branches, below: this loop is vectorised. No square root and one
+    // division per lane: the double-double |r0| and fdot are the solver's doubles plus a
+    // first-order correction (Newton's for the root, the residual's for the quotient),
+    // which leaves an error of order eps² of the result.
     for l in 0..L {
-        // |r0| of the compensated state: r0² = Σ (x + c)² to first order in c.
-        let mut sq = Dd::prod(r[0][l], r[0][l]);
-        sq = sq.add(Dd::prod(r[1][l], r[1][l]));
-        sq = sq.add(Dd::prod(r[2][l], r[2][l]));
+        let (r0, r_end) = (roots.r0[l], roots.r_end[l]);
+        // One reciprocal serves both corrections: 1/(r0 r) and, times r, 1/r0.
+        let inv_r0_r = 1.0 / (r0 * r_end);
+        // |r0| of the compensated state: r0² = Σ (x + c)² to first order in c. `sum` is
+        // the double sum whose square root is the solver's r0, so `sum - r0²` is exact.
+        let (p0, e0) = two_prod(r[0][l], r[0][l]);
+        let (p1, e1) = two_prod(r[1][l], r[1][l]);
+        let (p2, e2) = two_prod(r[2][l], r[2][l]);
+        let (s01, t01) = two_sum(p0, p1);
+        let (sum, t) = two_sum(s01, p2);
         let rc = 2.0 * (r[0][l] * cr[0][l] + r[1][l] * cr[1][l] + r[2][l] * cr[2][l]);
-        let r0d = sq.add_f(rc).sqrt();
+        let (q, qe) = two_prod(r0, r0);
+        let excess = ((sum - q) - qe) + ((t01 + t) + ((e0 + e1) + e2) + rc);
+        let r0d = Dd::sum(r0, excess * (0.5 * (r_end * inv_r0_r)));
         let (s, beta, eta, zeta) = (roots.s[l], roots.beta[l], roots.eta[l], roots.zeta[l]);
         let (g1, g2, g3) = (roots.g[1][l], roots.g[2][l], roots.g[3][l]);
         let identity = Dd::sum(s, -(beta * g3));
@@ -496,7 +527,13 @@ pub fn kepler_drift<const L: usize>(
         };
         let gd = r0d.mul(g1d).add_f(eta * g2);
         let rd = r0d.add_f(eta * g1 + zeta * g2);
-        let fdot = g1d.mul_f(-gm).div(r0d.mul(rd));
+        // fdot = -gm G1 / (r0 r): the rounded quotient, then the residual's share.
+        let num = g1d.mul_f(-gm);
+        let den = r0d.mul(rd);
+        let quotient = num.hi * inv_r0_r;
+        let (p, pe) = two_prod(quotient, den.hi);
+        let residual = ((num.hi - p) - pe) + (num.lo - quotient * den.lo);
+        let fdot = Dd::sum(quotient, residual * inv_r0_r);
         // Scalar-solver lanes: its coefficients, in double.
         let (fm1, gdm1) = (flow.f_minus_1[l], flow.gdot_minus_1[l]);
         let lf = lanes_form[l];
@@ -669,11 +706,11 @@ fn passed_after_periods(k: f64, h_r: f64, passed_reduced: bool) -> bool {
     }
 }
 
-/// `|r(h)|` for `fdot` and `gdot - 1`. The solver's `r0 + eta G1 + zeta G2` cancels when
-/// the drift ends much closer in than it started (towards a pericentre): its error is
-/// then ~eps r0, many times the rounding floor eps r of the end point, and it would enter
-/// the velocity through `1/r`. There the norm of the new position `r0 + ((f-1) r0 + g v0)`
-/// is used instead.
+/// `|r(h)|` for `fdot` and `gdot - 1` when the drift ends much closer in than it started
+/// (`r < r0 / 2`, towards a pericentre). The solver's `r0 + eta G1 + zeta G2` cancels
+/// there: its error is ~eps r0, many times the rounding floor eps r of the end point, and
+/// it would enter the velocity through `1/r`. The norm of the new position
+/// `r0 + ((f-1) r0 + g v0)` keeps that floor.
 #[inline(always)]
 fn accurate_radius<const L: usize>(
     r: &[Lanes<L>; 3],
@@ -681,18 +718,11 @@ fn accurate_radius<const L: usize>(
     l: usize,
     f_minus_1: f64,
     g: f64,
-    r0: f64,
-    r_solver: f64,
 ) -> f64 {
     let x = r[0][l] + (f_minus_1 * r[0][l] + g * v[0][l]);
     let y = r[1][l] + (f_minus_1 * r[1][l] + g * v[1][l]);
     let z = r[2][l] + (f_minus_1 * r[2][l] + g * v[2][l]);
-    let norm = (x * x + y * y + z * z).sqrt();
-    if r_solver < 0.5 * r0 {
-        norm
-    } else {
-        r_solver
-    }
+    (x * x + y * y + z * z).sqrt()
 }
 
 /// Solves lane `l` by the scalar solver: outside the lane form's range, or not converged.
@@ -913,7 +943,7 @@ mod tests {
         for chunk in states.chunks(8) {
             let (r, v) = block::<8>(chunk);
             let zero = [[0.0; 8]; 3];
-            let (flow, inc) = kepler_drift(gm, &[h; 8], &r, &v, &zero, &zero);
+            let (flow, inc) = kepler_drift(gm, &[h; 8], &r, &v, &zero, &zero, true);
             for l in 0..chunk.len() {
                 assert!(matches!(flow.status[l], LaneStatus::Lanes { .. }));
                 let x: [f64; 6] =

@@ -180,7 +180,8 @@ fn solve_block_generic(
         }
     }
     let zero = [[0.0; BLOCK]; 3];
-    let (flow, inc) = kepler_drift(gm, &h, &r, &v, &zero, &zero);
+    // No pericentre test: propagation has no collision to check.
+    let (flow, inc) = kepler_drift(gm, &h, &r, &v, &zero, &zero, false);
     let mut failed = Vec::new();
     for l in 0..n {
         let out = &mut rows[6 * l..6 * l + 6];
@@ -199,4 +200,36 @@ fn solve_block_generic(
         }
     }
     failed
+}
+
+/// How the lane solver solved state `i` of `y` `(n, 6)` over its own time `t[i]`: its
+/// Laguerre–Conway corrections, and whether the lane was handed to the scalar solver
+/// (its corrections are then added; a failed lane counts `u32::MAX`). For the drift
+/// workload's counts per regime; no state is written.
+pub fn solver_iterations(gm: f64, y: &[f64], t: &[f64]) -> Vec<(u32, bool)> {
+    let n = t.len().min(y.len() / 6);
+    let mut out = Vec::with_capacity(n);
+    for first in (0..n).step_by(BLOCK) {
+        let mut r = [[0.0; BLOCK]; 3];
+        let mut v = [[0.0; BLOCK]; 3];
+        let mut h: Lanes<BLOCK> = [0.0; BLOCK];
+        for l in 0..BLOCK {
+            // Padding lanes repeat the last pair.
+            let p = (first + l).min(n - 1);
+            for i in 0..3 {
+                r[i][l] = y[6 * p + i];
+                v[i][l] = y[6 * p + 3 + i];
+            }
+            h[l] = t[p];
+        }
+        let flow = lanes::kepler_flow_times(gm, &h, &r, &v);
+        for status in flow.status.iter().take(n - first) {
+            out.push(match *status {
+                LaneStatus::Lanes { iterations } => (iterations, false),
+                LaneStatus::Scalar { iterations } => (iterations, true),
+                LaneStatus::Failed(_) => (u32::MAX, true),
+            });
+        }
+    }
+    out
 }

@@ -56,7 +56,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
         let v0 = [b.s[3], b.s[4], b.s[5]];
         let c_r = [b.comp[0], b.comp[1], b.comp[2]];
         let c_v = [b.comp[3], b.comp[4], b.comp[5]];
-        let (flow, inc) = kepler_drift(self.gm, &[h; L], &r0, &v0, &c_r, &c_v);
+        let (flow, inc) = kepler_drift(self.gm, &[h; L], &r0, &v0, &c_r, &c_v, true);
         for l in 0..L {
             for k in 0..6 {
                 U::add_pair(
