@@ -97,6 +97,46 @@ def pericentre_error() -> dict[str, Any]:
     return out
 
 
+def _unbound_states(rng: np.random.Generator, n: int, e_lo: float, e_hi: float) -> np.ndarray:
+    """n orbits of pericentre distance 1 (GM = 1), e uniform in [e_lo, e_hi], random
+    orientation, true anomaly within 0.95 of the asymptotes (of pi for e <= 1)."""
+    e = rng.uniform(e_lo, e_hi, n)
+    limit = np.where(e > 1.0, np.arccos(-1.0 / np.maximum(e, 1.0)), math.pi)
+    with np.errstate(divide="ignore"):
+        a = 1.0 / (1.0 - e)
+    return kf.state_from_elements(1.0, a, e, np.arccos(rng.uniform(-1, 1, n)), rng.uniform(0, 2 * math.pi, n),
+                                  rng.uniform(0, 2 * math.pi, n), 0.95 * limit * rng.uniform(-1, 1, n))
+
+
+def iteration_counts(n: int) -> list[dict[str, Any]]:
+    """The lane solver's Laguerre–Conway corrections per regime (median, 99th percentile,
+    max) and the share of lanes it hands to the scalar solver, one time per state."""
+    from keplerfast import _core
+
+    rng = np.random.default_rng(29)
+    orbits = drift_orbits(n)
+    regimes = [(f"steps of P/{div:g}, e in [0, 0.7]", orbits, np.full(n, PERIOD / div)) for div in DIVISORS]
+    regimes += [
+        ("steps of P/10, e in [0.9, 0.99]",
+         np.concatenate([make_orbits(1, e=float(e), seed=7000 + i) for i, e in enumerate(rng.uniform(0.9, 0.99, n))]),
+         np.full(n, PERIOD / 10)),
+        ("near-parabolic |e - 1| <= 1e-6, |t| <= 20", _unbound_states(rng, n, 1 - 1e-6, 1 + 1e-6),
+         rng.uniform(-20, 20, n)),
+        ("hyperbolic e in [1.1, 5], |t| <= 20", _unbound_states(rng, n, 1.1, 5.0), rng.uniform(-20, 20, n)),
+        (f"long times: {MANY_PERIODS:g} P, e in [0, 0.7]", orbits, np.full(n, MANY_PERIODS * PERIOD)),
+        ("long times: |t| <= 100 P, e in [0, 0.7]", orbits, rng.uniform(-100, 100, n) * PERIOD),
+    ]
+    out = []
+    for name, y, t in regimes:
+        its, scalar = _core.kepler_solver_iterations(1.0, np.ascontiguousarray(y), np.ascontiguousarray(t))
+        solved = its != np.iinfo(np.uint32).max
+        c = its[solved]
+        out.append({"regime": name, "lanes": int(its.size), "median": float(np.median(c)),
+                    "p99": float(np.percentile(c, 99)), "max": int(c.max()), "mean": float(c.mean()),
+                    "scalar_share": float(np.mean(scalar & solved)), "failed": int(np.sum(~solved))})
+    return out
+
+
 def drift(ctx: Context) -> dict[str, Any]:
     """keplerfast kepler / wh vs REBOUND WHFast test particles and two-body loop."""
     n = 256 if ctx.quick else 1024
@@ -153,13 +193,19 @@ def drift(ctx: Context) -> dict[str, Any]:
                                           of=[prop, ref]))
     ctx.table(["dt", "threads", "code", "ns/orbit-step", "min", "spread", "÷ WHFast tp",
                "|dE/E|"], rows)
+    counts = iteration_counts(n)
+    ctx.say("  lane solver: Laguerre–Conway corrections per drift (one time per state; with the scalar solver's "
+            "own for the lanes it takes)")
+    ctx.table(["regime", "median", "p99", "max", "mean", "scalar solver", "failed"],
+              [[c["regime"], f"{c['median']:g}", f"{c['p99']:g}", c["max"], f"{c['mean']:.2f}",
+                f"{c['scalar_share']:.1%}", c["failed"]] for c in counts])
     peri = pericentre_error()
     ctx.say("  e = 0.9, dt = P/10 from the pericentre (every tenth step ends there), 1000 periods: max |ΔE/E|")
     ctx.table(["method", "max |dE/E|"], [[k, fmt_e(v)] for k, v in peri.items()])
     targets.append(ctx.target("kepler compensated: max |ΔE/E| ≤ 1e-13 at e = 0.9, steps ending at the pericentre",
                               value=peri["kepler compensated"], limit=1e-13, shown=fmt_e(peri["kepler compensated"])))
     return {"orbits": n, "steps": steps, "eccentricities": list(E_RANGE), "c": C_LIGHT, "runs": runs,
-            "pericentre_max_energy_error": peri, "targets": targets}
+            "iteration_counts": counts, "pericentre_max_energy_error": peri, "targets": targets}
 
 
 register("drift", "exact Kepler drift: kepler and wh vs REBOUND WHFast (test particles, two-body loop), "

@@ -154,6 +154,73 @@ def brouwer(ctx: Context, full: bool = False, max_exponent: int | None = None) -
             "max_exponent": max_exponent, "runs": runs, "targets": targets}
 
 
+#: (method, steps per period) of the bias measurement: the integrators' drift steps.
+BIAS_METHODS = (("kepler", 137.3), ("kepler", 10.0))
+
+
+def _energy_ld(y: np.ndarray) -> np.ndarray:
+    """The Kepler energy (GM = 1) of states `(n, 6)` in long double: its own rounding
+    (~1e-19) is far below a step's error, so differences of it are the steps' errors."""
+    y = np.asarray(y, dtype=np.longdouble)
+    return 0.5 * np.sum(y[:, 3:6] ** 2, axis=1) - 1.0 / np.sqrt(np.sum(y[:, :3] ** 2, axis=1))
+
+
+def _state_with_compensation(sim: kf.Simulation) -> np.ndarray:
+    """Each orbit's state plus its compensation term (zero when plain), in long double:
+    the state a compensated run carries. Read from the engine's snapshot, whose records
+    start with the state and the compensation (`dim` values each) after a short header."""
+    snap = np.asarray(sim._engine.snapshot())
+    n = sim.n
+    for header in (2, 1):  # the header held only the step count in older layouts
+        record, rest = divmod(snap.size - header, n)
+        if rest == 0 and (record - 10) % 4 == 0 and (record - 10) // 4 >= 6:
+            break
+    else:
+        raise RuntimeError("unknown engine snapshot layout")
+    recs = snap[header:].reshape(n, record)
+    width = (record - 10) // 4
+    return recs[:, :6].astype(np.longdouble) + recs[:, width:width + 6].astype(np.longdouble)
+
+
+def bias(ctx: Context, steps: int | None = None) -> dict[str, Any]:
+    """Per-step signed energy error: its mean over N steps against its spread (a bias)."""
+    n_steps = steps or (10**5 if ctx.quick else 10**6)
+    spread_steps = 500 if ctx.quick else 2000
+    y0 = brouwer_orbits()
+    system = kf.Kepler(1.0)
+    ctx.say(f"  {BROUWER_ORBITS} orbits, e = {BROUWER_ECCENTRICITIES[0]} … {BROUWER_ECCENTRICITIES[1]}; per-step "
+            f"relative energy error δ_k (state + compensation, energy in long double): spread σ = std of δ_k over "
+            f"the first {spread_steps} steps, mean m = ΣΔE/(N |E0|) over N = {n_steps:.0e} steps; without a bias "
+            f"z = m √N / σ is O(1), a bias makes it grow as √N")
+    runs, rows = [], []
+    for method, per_period in BIAS_METHODS:
+        for compensated in (True, False):
+            sim = kf.Simulation(system, y0, PERIOD / per_period, method, compensated=compensated)
+            e0 = _energy_ld(_state_with_compensation(sim))
+            energies = [e0]
+            t0 = time.perf_counter()
+            for _ in range(spread_steps):
+                sim.step(1, threads=1)
+                energies.append(_energy_ld(_state_with_compensation(sim)))
+            per_step = np.diff(np.array(energies), axis=0) / np.abs(e0)
+            sigma = per_step.std(axis=0).astype(float)
+            sim.step(n_steps - spread_steps, threads=max(ctx.threads))
+            mean = ((_energy_ld(_state_with_compensation(sim)) - e0) / (np.abs(e0) * n_steps)).astype(float)
+            seconds = time.perf_counter() - t0
+            z = mean * math.sqrt(n_steps) / sigma
+            run = {"method": method, "dt": PERIOD / per_period, "compensated": compensated, "N": n_steps,
+                   "spread": sigma.tolist(), "mean": mean.tolist(), "z": z.tolist(),
+                   "mean_over_spread": float(np.mean(mean / sigma)), "rms_z": float(np.sqrt(np.mean(z**2))),
+                   "seconds": seconds}
+            runs.append(run)
+            eps = float(np.finfo(float).eps)
+            rows.append([method, f"P/{per_period:g}", "compensated" if compensated else "plain",
+                         f"{np.median(sigma) / eps:.3g}", f"{run['mean_over_spread']:+.2e}",
+                         f"{1 / math.sqrt(n_steps):.1e}", f"{run['rms_z']:.2f}", fmt_s(seconds)])
+    ctx.table(["method", "dt", "sums", "σ / eps", "mean m/σ", "1/√N", "RMS z", "wall"], rows)
+    return {"orbits": BROUWER_ORBITS, "eccentricities": list(BROUWER_ECCENTRICITIES), "runs": runs}
+
+
 def logh_orbit() -> np.ndarray:
     """The e = 0.99 orbit (a = 1, GM = 1) at apocentre, in the x-y plane."""
     e = LOGH_E
@@ -212,6 +279,8 @@ def logh(ctx: Context) -> dict[str, Any]:
 
 register("brouwer", "energy error vs N to 10^8 steps: exact Kepler drift and kahanli8, compensated vs plain",
          order=60)(brouwer)
+register("bias", "per-step energy error of the exact Kepler drift: its mean over 10^6 steps against its spread",
+         order=62)(bias)
 register("logh", "e = 0.99, 1000 periods at equal cost: logh vs leapfrog, yoshida4, REBOUND WHFast/IAS15",
          order=61)(logh)
 
@@ -225,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     size = ap.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="N up to 10^6 (a smoke run)")
     size.add_argument("--full", action="store_true", help="N up to 10^9 (hours)")
-    ap.add_argument("--only", default="brouwer,logh", help="comma-separated: brouwer, logh")
+    ap.add_argument("--only", default="brouwer,logh", help="comma-separated: brouwer, bias, logh")
     ap.add_argument("--max-exponent", type=int, default=None, help="brouwer: N up to 10^this")
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=None, help="write the figures to OUT/long_horizon.json")
@@ -239,6 +308,8 @@ def main(argv: list[str] | None = None) -> int:
             results[name] = brouwer(ctx, full=args.full, max_exponent=args.max_exponent)
         elif name == "logh":
             results[name] = logh(ctx)
+        elif name == "bias":
+            results[name] = bias(ctx)
         else:
             ap.error(f"unknown workload {name!r}")
     if args.out is not None:

@@ -13,6 +13,7 @@ __all__ = [
     "invariants",
     "methods",
     "propagate_kepler",
+    "kepler_solver_iterations",
     "simd_level",
     "system_table",
     "LANES",
@@ -86,3 +87,6 @@ def simd_level() -> str: ...
 def propagate_kepler(
     gm: float, y0: NDArray[np.float64], t: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64] | None, int]: ...
+def kepler_solver_iterations(
+    gm: float, y0: NDArray[np.float64], t: NDArray[np.float64]
+) -> tuple[NDArray[np.uint32], NDArray[np.bool_]]: ...

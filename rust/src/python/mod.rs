@@ -313,6 +313,30 @@ fn propagate_kepler<'py>(
     }
 }
 
+/// The lane solver's corrections for state `i` of `y0` `(n, 6)` over time `t[i]`, and
+/// whether the scalar solver took the lane (see `analytic::solver_iterations`): the
+/// benchmarks' iteration counts. Private to the benchmarks.
+#[pyfunction]
+fn kepler_solver_iterations<'py>(
+    py: Python<'py>,
+    gm: f64,
+    y0: PyReadonlyArray2<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<bool>>)> {
+    if y0.shape()[1] != 6 || y0.shape()[0] != t.shape()[0] {
+        return Err(PyValueError::new_err(
+            "y0, t: expected (n, 6) states and n times",
+        ));
+    }
+    let (ys, ts) = (
+        contiguous(y0.as_slice(), "y0")?,
+        contiguous(t.as_slice(), "t")?,
+    );
+    let counts = py.detach(|| crate::analytic::solver_iterations(gm, ys, ts));
+    let (iterations, scalar): (Vec<u32>, Vec<bool>) = counts.into_iter().unzip();
+    Ok((PyArray1::from_vec(py, iterations), PyArray1::from_vec(py, scalar)))
+}
+
 /// The methods a system supports at these parameters, in the order users see them:
 /// (name, order or None when exact for the system, time-transformed).
 #[pyfunction]
@@ -385,6 +409,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(engine_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(system_table, m)?)?;
     m.add_function(wrap_pyfunction!(propagate_kepler, m)?)?;
+    m.add_function(wrap_pyfunction!(kepler_solver_iterations, m)?)?;
     m.add_function(wrap_pyfunction!(simd_level, m)?)?;
     m.add("LANES", engine::LANES)?;
     m.add("STATUS_NAMES", crate::systems::Fault::STATUS_NAMES.to_vec())?;
