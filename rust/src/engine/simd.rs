@@ -4,12 +4,13 @@
 //!
 //! On a CPU with AVX-512 the 256-bit kernel is the faster one for most systems and
 //! updates: a plain Kepler step is bound by the latency of its square root and division,
-//! which the twice as many independent 256-bit chains of a block hide better, and the
-//! pendulums' scalar sin/cos calls pay for leaving 512-bit code. Measured on a
-//! Sapphire Rapids-class core (CPU time per orbit-step, 256 vs 512 bits): plain Kepler
-//! leapfrog 1.64 vs 1.78 ns and yoshida4 4.50 vs 4.83 ns, the simple pendulum's leapfrog
-//! 6.6 vs 9.0 ns. A system whose compensated kernel fills the wider units (Kepler's) says
-//! so with `SplitHamiltonian::WIDE_COMPENSATED`. `KEPLERFAST_SIMD=avx512` runs every
+//! which the twice as many independent 256-bit chains of a block hide better. Measured on
+//! a Sapphire Rapids-class core (CPU time per orbit-step, 256 vs 512 bits): plain Kepler
+//! leapfrog 1.64 vs 1.78 ns and yoshida4 4.50 vs 4.83 ns. A system whose compensated
+//! kernel fills the wider units (Kepler's) says so with
+//! `SplitHamiltonian::WIDE_COMPENSATED`, one whose kernels fill them in both updates with
+//! `SplitHamiltonian::WIDE` (the simple pendulum, whose lane sine is a long stream of
+//! independent multiplications and additions: yoshida4 8.6 vs 11.1 ns plain). `KEPLERFAST_SIMD=avx512` runs every
 //! kernel at 512 bits (how the tests compare the levels), `avx2` and `baseline` cap the
 //! level.
 
@@ -71,7 +72,7 @@ pub fn advance<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize
     #[cfg(target_arch = "x86_64")]
     if L > 1 {
         let (level, wide_everywhere) = choice();
-        let wide = wide_everywhere || (U::COMPENSATED && S::WIDE_COMPENSATED);
+        let wide = wide_everywhere || S::WIDE || (U::COMPENSATED && S::WIDE_COMPENSATED);
         match level {
             // SAFETY: the CPU was checked for the instructions each variant enables.
             Level::Avx512 if wide => unsafe {

@@ -152,6 +152,9 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
     /// update, are what fills the vector units.
     const WIDE_COMPENSATED: bool = false;
 
+    /// Whether the kernels run faster on 512-bit vectors in both updates, plain too.
+    const WIDE: bool = false;
+
     /// G = ∇|F|² in the `KICKED` slots, at the current coordinates, where `rate` holds
     /// the force F there (the unit-mass form of −∇{V,{T,V}}, as {V,{T,V}} = −|∇V|²
     /// for T = ½|p|²). Only called when

@@ -36,6 +36,11 @@ const H2: usize = 6;
 impl SplitHamiltonian<7> for KeplerWisdomHolman {
     relativistic_kepler_items!();
 
+    // The drift's solver is long arithmetic on every lane and fills 512-bit units, plain
+    // or compensated (CPU time per orbit-step, 256 vs 512 bits: plain `kepler` 58 vs 52 ns
+    // at P/137.3, compensated 79 vs 67 ns at P/10).
+    const WIDE: bool = true;
+
     #[inline(always)]
     fn kick_rate<const L: usize>(&self, b: &mut Block<7, L>, rate: &mut [Lanes<L>; 7]) {
         let inv_c2 = self.inv_c2();
