@@ -88,6 +88,11 @@ pub fn propagate_batch(
 
 /// The flat index of the first infinite value in a row of six that holds no NaN.
 fn first_infinite(y0: &[f64]) -> Option<usize> {
+    // Almost always every value is finite: one branch-free pass over all of them (it
+    // runs on whole vectors) before the row-by-row search.
+    if y0.iter().fold(true, |all, x| all & x.is_finite()) {
+        return None;
+    }
     y0.chunks(6).enumerate().find_map(|(i, row)| {
         if row.iter().any(|x| x.is_nan()) {
             return None;
