@@ -154,8 +154,10 @@ def brouwer(ctx: Context, full: bool = False, max_exponent: int | None = None) -
             "max_exponent": max_exponent, "runs": runs, "targets": targets}
 
 
-#: (method, steps per period) of the bias measurement: the integrators' drift steps.
-BIAS_METHODS = (("kepler", 137.3), ("kepler", 10.0))
+#: (method, steps per period) of the bias measurement: integrator-sized drift steps, not
+#: a whole fraction of the period (at P/10 every orbit would come back to the same ten
+#: phases, and a step's error, a function of its phase, would add up like a bias).
+BIAS_METHODS = (("kepler", 137.3), ("kepler", 10.37))
 
 
 def _energy_ld(y: np.ndarray) -> np.ndarray:
@@ -185,7 +187,7 @@ def _state_with_compensation(sim: kf.Simulation) -> np.ndarray:
 def bias(ctx: Context, steps: int | None = None) -> dict[str, Any]:
     """Per-step signed energy error: its mean over N steps against its spread (a bias)."""
     n_steps = steps or (10**5 if ctx.quick else 10**6)
-    spread_steps = 500 if ctx.quick else 2000
+    spread_steps = 200 if ctx.quick else 1000
     y0 = brouwer_orbits()
     system = kf.Kepler(1.0)
     ctx.say(f"  {BROUWER_ORBITS} orbits, e = {BROUWER_ECCENTRICITIES[0]} … {BROUWER_ECCENTRICITIES[1]}; per-step "
