@@ -334,7 +334,10 @@ fn kepler_solver_iterations<'py>(
     );
     let counts = py.detach(|| crate::analytic::solver_iterations(gm, ys, ts));
     let (iterations, scalar): (Vec<u32>, Vec<bool>) = counts.into_iter().unzip();
-    Ok((PyArray1::from_vec(py, iterations), PyArray1::from_vec(py, scalar)))
+    Ok((
+        PyArray1::from_vec(py, iterations),
+        PyArray1::from_vec(py, scalar),
+    ))
 }
 
 /// The methods a system supports at these parameters, in the order users see them:
