@@ -88,3 +88,17 @@ def test_nan_rows_and_failures_are_per_state_in_a_grid() -> None:
     y0[3, 1] = np.inf
     with pytest.raises(ValueError, match=r"y0: every value must be finite; found inf at index \(3, 1\)"):
         kf.propagate_kepler(1.0, y0, t)
+
+
+def test_solver_iteration_counts_for_the_benchmarks() -> None:
+    # The benchmarks' counts: short drifts converge in one correction, half periods in a
+    # few, none handed to the scalar solver; a shape mismatch is refused.
+    from keplerfast import _core
+
+    y = kf.state_from_elements(1.0, 1.0, np.linspace(0.0, 0.7, 40), 0.3, 0.2, 0.1, np.linspace(-3, 3, 40))
+    for period_fraction, most in [(1 / 137.3, 1), (0.5, 6)]:
+        its, scalar = _core.kepler_solver_iterations(1.0, y, np.full(40, 2 * np.pi * period_fraction))
+        assert its.shape == (40,) and scalar.shape == (40,)
+        assert 1 <= its.min() and its.max() <= most and not scalar.any()
+    with pytest.raises(ValueError, match="n times"):
+        _core.kepler_solver_iterations(1.0, y, np.zeros(3))
