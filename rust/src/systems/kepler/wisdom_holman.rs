@@ -36,6 +36,11 @@ const H2: usize = 6;
 impl SplitHamiltonian<7> for KeplerWisdomHolman {
     relativistic_kepler_items!();
 
+    // The drift's solver is long arithmetic on every lane and fills 512-bit units, plain
+    // or compensated (CPU time per orbit-step, 256 vs 512 bits: plain `kepler` 58 vs 52 ns
+    // at P/137.3, compensated 79 vs 67 ns at P/10).
+    const WIDE: bool = true;
+
     #[inline(always)]
     fn kick_rate<const L: usize>(&self, b: &mut Block<7, L>, rate: &mut [Lanes<L>; 7]) {
         let inv_c2 = self.inv_c2();
@@ -56,7 +61,7 @@ impl SplitHamiltonian<7> for KeplerWisdomHolman {
         let v0 = [b.s[3], b.s[4], b.s[5]];
         let c_r = [b.comp[0], b.comp[1], b.comp[2]];
         let c_v = [b.comp[3], b.comp[4], b.comp[5]];
-        let (flow, inc) = kepler_drift(self.gm, &[h; L], &r0, &v0, &c_r, &c_v);
+        let (flow, inc) = kepler_drift(self.gm, &[h; L], &r0, &v0, &c_r, &c_v, true);
         for l in 0..L {
             for k in 0..6 {
                 U::add_pair(
