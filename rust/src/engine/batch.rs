@@ -44,7 +44,9 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
             let mut block = Block::from_states(&states[..lanes]);
             // The monitor's references are the initial states as given; a processed
             // method's kernel then starts from z = π⁻¹(y).
-            let monitor = settings.monitor.then(|| Monitor::new(&system, &block));
+            let monitor = settings
+                .monitor
+                .then(|| Box::new(Monitor::new(&system, &block)));
             if let Some(p) = stepper.processor() {
                 let given = block;
                 if settings.compensated {
@@ -89,6 +91,7 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
                 stop: bs.stop(lane).copied(),
                 monitor: bs
                     .monitor
+                    .as_deref()
                     .map_or(MonitorRecord::default(), |m| MonitorRecord {
                         e0: m.e0[lane],
                         h0: [m.h0[0][lane], m.h0[1][lane], m.h0[2][lane]],
@@ -100,10 +103,12 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
     }
 }
 
-/// Bytes of the blocks of a batch of `n` states.
+/// Bytes of the blocks of a batch of `n` states, monitors counted (an unmonitored
+/// engine holds less).
 pub fn bytes<const N: usize, const L: usize>(n: usize) -> usize {
-    n.div_ceil(L)
-        .saturating_mul(std::mem::size_of::<BlockState<N, L>>())
+    n.div_ceil(L).saturating_mul(
+        std::mem::size_of::<BlockState<N, L>>() + std::mem::size_of::<Monitor<L>>(),
+    )
 }
 
 impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S, N, L> {

@@ -774,14 +774,14 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
     let mut done = 0;
     while done < chunk {
         let stretch = EVENT_CHECK_INTERVAL.min(chunk - done);
-        let (start, start_monitor) = (bs.block, bs.monitor);
+        let (start, start_monitor) = (bs.block, bs.monitor.as_deref().copied());
         watch.clear();
         run_steps::<S, U, N, L>(
             sys,
             stepper,
             &mut bs.block,
             rate,
-            &mut bs.monitor,
+            bs.monitor.as_deref_mut(),
             stretch,
             Some((&mut *watch, plan)),
         );
@@ -875,7 +875,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     plan.values(sys, &before_reported.lane(0), g_start);
     for j in 0..steps {
         let (before, before_monitor, before_rate) = (before_reported, monitor, rate);
-        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, monitor.as_mut(), 1, None);
         let after = reported(&b);
         before_reported = after;
         plan.values(sys, &after.lane(0), g_end);

@@ -11,7 +11,9 @@ use crate::systems::{Fault, SplitHamiltonian};
 
 /// Steps between fault checks. A lane that faults inside a chunk is replayed alone
 /// from the chunk's start, one checked step at a time, so its stopping point is exact.
-pub const CHECK_INTERVAL: u64 = 64;
+/// The checks cost a few steps' worth per lane: at 64 they were 2–4% of a plain Kepler
+/// ensemble's kernel time. A replay, rare, costs at most this many steps of one lane.
+pub const CHECK_INTERVAL: u64 = 256;
 
 /// How one step is taken.
 #[derive(Clone, Debug)]
@@ -115,7 +117,9 @@ impl<const L: usize> Monitor<L> {
 #[derive(Clone, Debug)]
 pub struct BlockState<const N: usize, const L: usize> {
     pub block: Block<N, L>,
-    pub monitor: Option<Monitor<L>>,
+    /// Boxed: inline it was a third of an unmonitored engine's memory (about 50 B per
+    /// orbit), which every call faults in afresh.
+    pub monitor: Option<Box<Monitor<L>>>,
     /// Stopped orbits, by lane: rare, so kept apart from the hot state.
     pub stops: Vec<(usize, Stop<N>)>,
     /// Lanes holding real orbits; the rest pad the block.
@@ -156,7 +160,7 @@ pub(crate) fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const
     stepper: &Stepper,
     b: &mut Block<N, L>,
     rate: &mut [Lanes<L>; N],
-    monitor: &mut Option<Monitor<L>>,
+    mut monitor: Option<&mut Monitor<L>>,
     steps: u64,
     mut watch: Option<(&mut Watch<N, L>, &EventPlan)>,
 ) {
@@ -240,7 +244,7 @@ pub(crate) fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, con
     for j in 0..chunk {
         let (prev, prev_comp, prev_monitor) = (b.lane(0), b.lane_comp(0), monitor);
         b.closest = [f64::INFINITY];
-        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, monitor.as_mut(), 1, None);
         if let Some(fault) = lane_fault(sys, &prev, &b.lane(0), b.closest[0]) {
             return Some(Stop {
                 fault,
@@ -341,7 +345,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                     stepper,
                     &mut bs.block,
                     &mut rate,
-                    &mut bs.monitor,
+                    bs.monitor.as_deref_mut(),
                     chunk,
                     None,
                 );
