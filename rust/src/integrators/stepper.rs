@@ -131,8 +131,18 @@ pub fn splitting_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const 
             closest: [b.closest[0]],
         };
         let mut r: [Lanes<1>; N] = std::array::from_fn(|k| [rate[k][0]]);
-        for _ in 0..steps {
-            splitting_step::<S, U, N, 1>(sys, c, &mut local, &mut r);
+        if c.drifts.len() == 1 && c.gradients.is_empty() && !c.drift_ends {
+            // One force evaluation a step (leapfrog): `splitting_step`'s one stage, with
+            // its coefficients and shape checks out of the loop, where they lengthened the
+            // chain from step to step (Kepler: 21.9 ns a step before, 19.2-19.7 after).
+            let (h_kick, h_drift, h_last) = (c.kicks[0], c.drifts[0], c.kicks[1]);
+            for _ in 0..steps {
+                sys.kick_drift_rate::<U, 1>(&mut local, &mut r, h_kick, h_drift, Some(h_last));
+            }
+        } else {
+            for _ in 0..steps {
+                splitting_step::<S, U, N, 1>(sys, c, &mut local, &mut r);
+            }
         }
         for k in 0..N {
             (b.s[k][0], b.comp[k][0], rate[k][0]) = (local.s[k][0], local.comp[k][0], r[k][0]);
