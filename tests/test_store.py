@@ -321,7 +321,7 @@ def test_a_store_resumed_from_any_checkpoint_has_the_events_of_an_uninterrupted_
     assert len(counts) > 2, "checkpoints at several event counts"
 
 
-def test_dask_workers_write_chosen_times_into_one_store_and_refuse_events(tmp_path: Path, small_windows: None) -> None:
+def test_dask_workers_write_chosen_times_into_one_store(tmp_path: Path, small_windows: None) -> None:
     import dask
     import dask.array as da
 
@@ -335,7 +335,30 @@ def test_dask_workers_write_chosen_times_into_one_store_and_refuse_events(tmp_pa
     with dask.config.set(scheduler="threads", num_workers=4):
         traj = job.compute()
     assert_same_run(traj, ref)
-    with pytest.raises(ValueError, match="out: keplerfast.dask"):
-        kfdask.integrate(kf.Kepler(), da.from_array(states, chunks=(6, 6)), 0.01, 300, "yoshida4",
-                         events=EVENTS, out=tmp_path / "other.zarr")
-    assert not (tmp_path / "other.zarr").exists()
+
+
+@pytest.mark.parametrize("schedule", [dict(save_every=7), dict(t_eval=np.linspace(0.0, 20.0, 61))], ids=["save_every", "t_eval"])
+def test_dask_workers_gather_their_events_into_one_store_with_global_orbit_indices(
+    tmp_path: Path, small_windows: None, schedule: dict
+) -> None:
+    import dask
+    import dask.array as da
+
+    from keplerfast import dask as kfdask
+
+    # 20 orbits in chunks of 6, 6, 6, 2: terminal events at different times in every
+    # chunk, and an orbit falling into the centre in each.
+    states = np.concatenate([BATCH] * 5)
+    args = (kf.Kepler(), states, 0.01, 2_000, "yoshida4")
+    ref = kf.integrate(*args, events=EVENTS, **schedule)
+    job = kfdask.integrate(kf.Kepler(), da.from_array(states, chunks=(6, 6)), *args[2:], events=EVENTS,
+                           out=tmp_path / "many.zarr", **schedule)
+    with dask.config.set(scheduler="threads", num_workers=4):
+        traj = job.compute()
+    assert set(ref.events.orbit // 6) == {0, 1, 2, 3}, "events in every chunk"
+    for got in (traj, kf.open(tmp_path / "many.zarr")):
+        assert_same_run(got, ref)
+        assert_same_events(got, ref)
+    root = zarr.open_group(store=str(tmp_path / "many.zarr"), mode="r")
+    assert root.attrs["events_committed"] == len(ref.events) == root["events/t"].shape[0]
+    assert "region_events" not in root, "the workers' own event arrays are gathered and removed"

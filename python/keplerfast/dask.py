@@ -135,7 +135,10 @@ def integrate(
     `out="run.zarr"`: every worker writes its orbits into one Zarr store (regions by
     orbit, each a whole number of the store's chunks) as its run goes; the result is a
     `StoreRun` whose `compute()` runs them and returns `kf.open(out)`, and
-    `dask.array.from_zarr(out, component="y")` reads the states back."""
+    `dask.array.from_zarr(out, component="y")` reads the states back. Each worker
+    appends its events (global orbit indices) to arrays of its own in the store; the
+    last task gathers them into `events/*`, so `kf.open(out).events` equals the local
+    run's."""
     s = _plan.setup(system, method, dt, compensated, monitor, events)
     plan = RunPlan.make(
         steps, save_every, threads=threads, progress=progress, max_output_bytes=max_output_bytes, local=False,
@@ -144,9 +147,6 @@ def integrate(
     timed = isinstance(plan.schedule, TimeSchedule)
     if timed and s.time_transformed:
         raise ValueError(f"t_eval: {s.method} steps in a fictitious time; use a fixed-step method")
-    if out is not None and s.events:
-        raise ValueError("out: keplerfast.dask writes saved states and t_eval rows into a store, not events; "
-                         "watch events without out=, or use kf.integrate(..., out=) in one process")
     system, method, dt, dim = s.system, s.method, s.dt, s.system.dim
 
     states = y0 if isinstance(y0, da.Array) else da.asarray(y0)

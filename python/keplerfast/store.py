@@ -19,6 +19,8 @@ With `t_eval=times`, row i of `y` is the state at `times[i]` and `t` is `times`;
 written as the run passes their times (one window of rows at a time, as for `save_every`).
 The events are appended in the order the engine hands them over (by orbit within each
 engine call); `kf.open` sorts them as `integrate` does (by orbit, then in the order met).
+Under `keplerfast.dask`, each worker appends to its region's own `region_events/<first
+orbit>/*` arrays, which the completing task gathers into `events/*` and removes.
 
 The group's attributes describe the run (system, method, dt, steps, save_every,
 compensated, monitor, batch shape, the events watched, whether `t` holds chosen times),
@@ -185,11 +187,7 @@ def _create(path: Path, s: Setup, plan: RunPlan, layout: Layout) -> tuple[Any, s
         for name in ("max_energy_error", "max_angular_momentum_error"):
             root.create_array(name, shape=b, chunks=layout.chunks(), dtype="float64", fill_value=np.nan)
     if s.events:
-        group = root.create_group("events")
-        for name in EVENT_FIELDS:
-            shape, chunks = ((0, dim), (EVENT_CHUNK // 8, dim)) if name == "y" else ((0,), (EVENT_CHUNK,))
-            group.create_array(name, shape=shape, chunks=chunks, dtype="float64" if name in ("t", "y") else "int64",
-                               fill_value=np.nan if name in ("t", "y") else 0)
+        _create_events(root, "events", dim)
     timed = isinstance(plan.schedule, TimeSchedule)
     if timed:
         root["t"][:] = plan.schedule.times
@@ -217,6 +215,21 @@ def _create(path: Path, s: Setup, plan: RunPlan, layout: Layout) -> tuple[Any, s
         "interrupted": False,
     })
     return root, run_id
+
+
+def _create_events(root: Any, name: str, dim: int) -> None:
+    """Empty event arrays (`EVENT_FIELDS`) in a new group `name` of `root`."""
+    group = root.create_group(name)
+    for field in EVENT_FIELDS:
+        shape, chunks = ((0, dim), (EVENT_CHUNK // 8, dim)) if field == "y" else ((0,), (EVENT_CHUNK,))
+        group.create_array(field, shape=shape, chunks=chunks, dtype="float64" if field in ("t", "y") else "int64",
+                           fill_value=np.nan if field in ("t", "y") else 0)
+
+
+def region_events(first: int) -> str:
+    """The group where the worker writing the orbits from `first` on appends its events
+    (workers never append to one array), until `complete_shared` gathers them."""
+    return f"region_events/{first}"
 
 
 def _version() -> str:
@@ -252,8 +265,10 @@ class Writer:
         self.layout = layout
         self.first = first
         #: False for one of many workers writing a region: the group's attributes and the
-        #: shared arrays (t, the store's completion) are then the caller's to write.
+        #: shared arrays (t, the store's completion) are then the caller's to write, and
+        #: the events go to the region's own arrays (`region_events`), gathered at the end.
         self.whole = whole
+        self.events = "events" if whole else region_events(first)
         #: Events appended to the store so far.
         self.events_committed = 0
 
@@ -273,7 +288,7 @@ class Writer:
             "t": np.concatenate([p[2] for p in parts]).astype(np.float64),
             "y": np.concatenate([np.asarray(p[3], dtype=np.float64)[:, :dim] for p in parts]),
         }
-        group = self.root["events"]
+        group = self.root[self.events]
         for name in EVENT_FIELDS:
             group[name].append(values[name], axis=0)
         self.events_committed += len(values["t"])
@@ -501,9 +516,9 @@ def _finish_timed(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, 
         end = stop_step[stopped] * sim.dt
         at_event = names[stopped] == "event"
         if at_event.any():
-            ev = _read_events(root, layout.dim, writer.first, len(stop_step))
+            ev = _read_events(root, layout.dim, writer.first, len(stop_step), group=writer.events)
             last = {int(o): float(t) for o, t in zip(ev[0], ev[2])}  # each orbit's last event (run order)
-            end[at_event] = [last[int(i)] for i in stopped[at_event]]
+            end[at_event] = [last[writer.first + int(i)] for i in stopped[at_event]]
         direction = 1.0 if sim.dt > 0 else -1.0
         for i, stop, e in zip(stopped, stop_step[stopped], end):
             # Only rows of the step the orbit stopped in can hold a state past its stop.
@@ -537,11 +552,11 @@ def _write_results(sim: "Simulation", writer: Writer, current: np.ndarray, statu
             root[name][orbits] = values if layout.batch else values[0]
 
 
-def _read_events(root: Any, dim: int, first: int = 0, n: int | None = None) -> tuple[np.ndarray, ...]:
-    """The store's events (orbit, event, t, y) in the order appended, those of orbits
-    [first, first + n) when n is given."""
-    group = root["events"]
-    values = tuple(np.asarray(group[name][...]) for name in EVENT_FIELDS)
+def _read_events(root: Any, dim: int, first: int = 0, n: int | None = None,
+                 group: str = "events") -> tuple[np.ndarray, ...]:
+    """The events (orbit, event, t, y) of the store's `group` in the order appended, those
+    of orbits [first, first + n) when n is given."""
+    values = tuple(np.asarray(root[group][name][...]) for name in EVENT_FIELDS)
     if n is None:
         return values
     keep = (values[0] >= first) & (values[0] < first + n)
@@ -602,6 +617,11 @@ def create_shared(s: Setup, plan: RunPlan, chunks: tuple[int, ...], out: Any) ->
     root, _ = _create(path, s, plan, layout)
     if isinstance(plan.schedule, SaveSchedule) and not layout.time_transformed:
         root["t"][:] = np.multiply(plan.schedule.step_numbers(), s.dt, dtype=np.float64)
+    if s.events:
+        # Made here, before any worker starts, so that no two workers touch one group.
+        root.create_group("region_events")
+        for first in np.cumsum((0,) + chunks[:-1]):
+            _create_events(root, region_events(int(first)), layout.dim)
     return path
 
 
@@ -625,10 +645,24 @@ def write_region(block: np.ndarray, s: Setup, plan: RunPlan, path: str, first: i
 
 
 def complete_shared(path: str, steps: int, written: list[int]) -> str:
-    """Marks a shared store finished once every region is written."""
+    """Marks a shared store finished once every region is written, with the regions'
+    events gathered into `events/*` (in the order of the orbits, each region's as its
+    worker appended them: by orbit within each engine call, as one process appends)."""
     root = _zarr().open_group(store=path, mode="r+")
+    committed = 0
+    if "region_events" in root:
+        group = root["events"]
+        for first in np.cumsum([0] + list(written[:-1])):
+            part = root[region_events(int(first))]
+            count = part["t"].shape[0]
+            # A bounded slice at a time, so that the gathering task holds no region whole.
+            for start in range(0, count, EVENT_CHUNK):
+                for name in EVENT_FIELDS:
+                    group[name].append(np.asarray(part[name][start:start + EVENT_CHUNK]), axis=0)
+            committed += count
+        del root["region_events"]
     root.attrs.update({"rows_committed": int(root["y"].shape[1]), "steps_done": steps, "complete": True,
-                       "orbits_written": int(sum(written))})
+                       "orbits_written": int(sum(written)), "events_committed": committed})
     return path
 
 
