@@ -267,3 +267,63 @@ def test_the_command_line_records_events_and_chosen_times(tmp_path: Path, capsys
     pytest.importorskip("matplotlib")
     assert cli.main(["plot", str(out), "-o", str(tmp_path / "orbit.png")]) == 0
     assert (tmp_path / "orbit.png").stat().st_size > 0
+
+
+def grazing_pendulums() -> tuple[kf.System, np.ndarray, float, float, float]:
+    """A pendulum of amplitude A from the bottom and a crossing value just below A: near
+    each turning point the angle passes the value up and back down within 0.3 of a step
+    of T/200, so most such pairs fall inside one step, with the angle below the value at
+    both of its ends."""
+    pendulum = kf.SimplePendulum(length=1.0, g=1.0)
+    amplitude = 1.0
+    period = float(kf.pendulum_period(1.0, 1.0, amplitude))
+    dt = period / 200.37   # incommensurate: the turning points fall at every phase of a step
+    # θ ≈ A − ½ sin(A)·τ² about a turning point: the pair lasts 2·sqrt(2(A − c)/sin A).
+    half_width = 0.15 * dt
+    value = amplitude - np.sin(amplitude) * half_width**2 / 2
+    y0 = np.array([[0.0, 2 * np.sin(amplitude / 2)]])   # at the bottom, moving up (g = l = 1)
+    return pendulum, y0, dt, value, period
+
+
+# Methods whose own amplitude is within the pair's half-width of A at this step (a
+# coarser method's pendulum turns back elsewhere), one of them a processed method.
+@pytest.mark.parametrize("method", ["yoshida8", "yoshida6", "bcm8p"])
+def test_two_crossings_inside_one_step_are_both_found(method: str) -> None:
+    pendulum, y0, dt, value, period = grazing_pendulums()
+    steps = int(40 * period / dt)
+    up_and_down = [kf.Event.crossing(0, value), kf.Event.crossing(0, value, +1), kf.Event.crossing(0, value, -1)]
+    ev = kf.integrate(pendulum, y0, dt, steps, method=method, events=up_and_down).events
+    # Each turning point at the top is one upward crossing and one downward one, 40 of each.
+    assert len(ev.select(event=1)) == len(ev.select(event=2)) == 40
+    both = ev.select(event=0)
+    assert len(both) == 80 and np.all(np.diff(both.t) > 0)
+    t_up, t_down = ev.select(event=1).t, ev.select(event=2).t
+    assert np.array_equal(both.t[0::2], t_up) and np.array_equal(both.t[1::2], t_down)
+    steps_of = np.floor(both.t / dt)
+    inside_one_step = np.count_nonzero(steps_of[0::2] == steps_of[1::2])
+    assert inside_one_step > 20, "most pairs fall inside one step (the case a sign test misses)"
+    # Where the method's own trajectory is at the value...
+    assert np.all(np.abs(both.y[:, 0] - value) < 1e-12)
+    # ...and where a run at a sixteenth of the step, which sees each pair as two sign
+    # changes, finds them (both runs within the method's accuracy of the true times).
+    fine = kf.integrate(pendulum, y0, dt / 16, 16 * steps, method=method, events=up_and_down[:1]).events
+    assert len(fine) == 80
+    # (Near a turning point a crossing's time is sensitive to the amplitude's error.)
+    assert np.max(np.abs(both.t - fine.t)) < 1e-8
+
+
+def test_grazing_passes_are_found_alike_in_a_batch_alone_and_in_pieces() -> None:
+    pendulum, y0, dt, value, period = grazing_pendulums()
+    batch = np.concatenate([y0 * (1 + 1e-3 * k) for k in range(-20, 20)])
+    events = [kf.Event.crossing(0, value)]
+    steps = int(10 * period / dt)
+    whole = kf.integrate(pendulum, batch, dt, steps, method="yoshida4", events=events, threads=2).events
+    assert len(whole) > len(batch)
+    sim = kf.Simulation(pendulum, batch, dt, "yoshida4", events=events)
+    for n in (1, 3, steps // 2, steps - steps // 2 - 4):
+        sim.step(n, threads=1)
+    assert same_events(sim.events, whole)
+    for i in (0, 20, 39):
+        alone = kf.integrate(pendulum, batch[i], dt, steps, method="yoshida4", events=events).events
+        mine = whole.select(orbit=i)
+        assert np.array_equal(alone.t, mine.t) and np.array_equal(alone.y, mine.y)

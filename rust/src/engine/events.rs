@@ -169,6 +169,10 @@ pub struct EventSpec {
     pub direction: i8,
     /// The orbit stops at its first such event.
     pub terminal: bool,
+    /// Also watch for two crossings inside one step (a grazing pass), which leave the
+    /// function with the same sign at the step's ends: crossings only. The apsides need
+    /// no such watch: r·v vanishes twice per orbit, half an orbit apart.
+    pub grazing: bool,
 }
 
 impl EventSpec {
@@ -188,6 +192,7 @@ impl EventSpec {
                     function,
                     direction,
                     terminal,
+                    grazing: false,
                 })
                 .ok_or_else(|| {
                     invalid(format!(
@@ -220,6 +225,7 @@ impl EventSpec {
                     function: EventFunction::Component { index, value },
                     direction: direction as i8,
                     terminal,
+                    grazing: true,
                 })
             }
             _ => Err(invalid(format!(
@@ -259,6 +265,9 @@ pub struct EventPlan {
     functions: Vec<EventFunction>,
     /// For each spec, its function's index in `functions`.
     function_of: Vec<usize>,
+    /// Per function, whether two crossings inside one step are watched for: some spec of
+    /// it asks for it, and its rate is known (it reads verbatim components only).
+    grazing: Vec<bool>,
     /// Sorted by step.
     pub points: Vec<OutputPoint>,
     pub dt: f64,
@@ -292,10 +301,20 @@ impl EventPlan {
                 });
             function_of.push(at);
         }
+        let grazing = (0..functions.len())
+            .map(|k| {
+                functions[k].max_index() < verbatim
+                    && specs
+                        .iter()
+                        .zip(&function_of)
+                        .any(|(s, &f)| f == k && s.grazing)
+            })
+            .collect();
         Ok(EventPlan {
             specs,
             functions,
             function_of,
+            grazing,
             points: Vec::new(),
             dt,
             time_slot,
@@ -349,6 +368,35 @@ impl EventPlan {
         !self.specs.is_empty()
     }
 
+    fn watches_grazing(&self) -> bool {
+        self.grazing.iter().any(|&g| g)
+    }
+
+    /// Each function's θ-rate (dt × its time derivative) at one lane's internal state,
+    /// into `out`, for the functions watched for grazing passes (0 for the others).
+    fn rates<S: SplitHamiltonian<N>, const N: usize>(
+        &self,
+        sys: &S,
+        s: &[f64; N],
+        out: &mut Vec<f64>,
+    ) {
+        out.clear();
+        if !self.watches_grazing() {
+            out.resize(self.functions.len(), 0.0);
+            return;
+        }
+        let lanes: [Lanes<1>; N] = std::array::from_fn(|k| [s[k]]);
+        let mut ds = [[0.0; 1]; N];
+        sys.derivative(&lanes, &mut ds);
+        out.extend(self.functions.iter().zip(&self.grazing).map(|(f, &g)| {
+            if g {
+                self.dt * f.rate_with(|i| s[i], |i| ds[i][0])
+            } else {
+                0.0
+            }
+        }));
+    }
+
     /// Each function's value at one lane's internal state, into `out`.
     fn values<S: SplitHamiltonian<N>, const N: usize>(
         &self,
@@ -368,6 +416,8 @@ impl EventPlan {
 #[derive(Clone, Debug)]
 pub struct Watch<const N: usize, const L: usize> {
     previous: Vec<Lanes<L>>,
+    /// Per function watched for grazing passes, its θ-rate at the last step's end.
+    rates: Vec<Lanes<L>>,
     /// Per lane, the step of the stretch (counted from 1) after which an event function
     /// last changed sign, 0 when none did: an f64, so that recording it is one blend per
     /// vector of lanes, with no branch.
@@ -382,7 +432,10 @@ pub struct Watch<const N: usize, const L: usize> {
 struct Scratch<const N: usize> {
     g_start: Vec<f64>,
     g_end: Vec<f64>,
-    located: Vec<Option<(f64, Block<N, 1>)>>,
+    m_start: Vec<f64>,
+    m_end: Vec<f64>,
+    /// Per function, the crossings located in the current step (two for a grazing pass).
+    located: Vec<Option<[Option<Crossing<N>>; 2]>>,
     hits: Vec<(f64, usize, Block<N, 1>)>,
     /// The splitting's coefficients scaled to a sub-step (a clone of the run's, once).
     fraction: Option<ScaledSplitting>,
@@ -446,6 +499,29 @@ fn lane_values<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     })
 }
 
+/// Every lane's θ-rate of the functions watched for grazing passes at the block's
+/// states (`ds` their derivative), `EventPlan::rates`'s arithmetic lane by lane.
+#[inline(always)]
+fn lane_rates<const N: usize, const L: usize>(
+    plan: &EventPlan,
+    k: usize,
+    s: &[Lanes<L>; N],
+    ds: &[Lanes<L>; N],
+) -> Lanes<L> {
+    let f = &plan.functions[k];
+    std::array::from_fn(|l| plan.dt * f.rate_with(|i| s[i][l], |i| ds[i][l]))
+}
+
+/// Whether the cubic Hermite curve through values `a`, `b` (of one sign) and θ-rates
+/// `m0`, `m1` at a step's ends may take the other sign inside it: one of its inner
+/// Bernstein coefficients has it (the curve lies in their convex hull). Cheap, so the
+/// kernel asks it at every step; the replay then asks the curve itself.
+#[inline(always)]
+fn may_graze(a: f64, m0: f64, b: f64, m1: f64) -> bool {
+    let (b1, b2) = (a + m0 / 3.0, b - m1 / 3.0);
+    (a > 0.0 && b > 0.0 && (b1 < 0.0 || b2 < 0.0)) || (a < 0.0 && b < 0.0 && (b1 > 0.0 || b2 > 0.0))
+}
+
 impl<const N: usize, const L: usize> Watch<N, L> {
     pub fn new<S: SplitHamiltonian<N>>(sys: &S, plan: &EventPlan, b: &Block<N, L>) -> Option<Self> {
         plan.watches().then(|| Watch {
@@ -454,6 +530,21 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                 .iter()
                 .map(|f| lane_values(sys, f, plan.verbatim, &b.s))
                 .collect(),
+            rates: if plan.watches_grazing() {
+                let mut ds = [[0.0; L]; N];
+                sys.derivative(&b.s, &mut ds);
+                (0..plan.functions.len())
+                    .map(|k| {
+                        if plan.grazing[k] {
+                            lane_rates(plan, k, &b.s, &ds)
+                        } else {
+                            [0.0; L]
+                        }
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
             last: [0.0; L],
             steps: 0.0,
             scratch: Scratch::default(),
@@ -469,12 +560,32 @@ impl<const N: usize, const L: usize> Watch<N, L> {
     ) {
         self.steps += 1.0;
         let step = self.steps;
-        for (f, previous) in plan.functions.iter().zip(self.previous.iter_mut()) {
+        let ds = plan.watches_grazing().then(|| {
+            let mut ds = [[0.0; L]; N];
+            sys.derivative(s, &mut ds);
+            ds
+        });
+        for (k, (f, previous)) in plan.functions.iter().zip(self.previous.iter_mut()).enumerate() {
             let now = lane_values(sys, f, plan.verbatim, s);
-            for l in 0..L {
-                let (a, b) = (previous[l], now[l]);
-                let changed = (a < 0.0 && b >= 0.0) || (a > 0.0 && b <= 0.0);
-                self.last[l] = if changed { step } else { self.last[l] };
+            match ds.as_ref().filter(|_| plan.grazing[k]) {
+                Some(ds) => {
+                    let (m1, m0) = (lane_rates(plan, k, s, ds), &mut self.rates[k]);
+                    for l in 0..L {
+                        let (a, b) = (previous[l], now[l]);
+                        let changed = (a < 0.0 && b >= 0.0)
+                            || (a > 0.0 && b <= 0.0)
+                            || may_graze(a, m0[l], b, m1[l]);
+                        self.last[l] = if changed { step } else { self.last[l] };
+                    }
+                    *m0 = m1;
+                }
+                None => {
+                    for l in 0..L {
+                        let (a, b) = (previous[l], now[l]);
+                        let changed = (a < 0.0 && b >= 0.0) || (a > 0.0 && b <= 0.0);
+                        self.last[l] = if changed { step } else { self.last[l] };
+                    }
+                }
             }
             *previous = now;
         }
@@ -593,12 +704,11 @@ impl Hermite {
         (3.0 * c[3] * t + 2.0 * c[2]) * t + c[1]
     }
 
-    /// A zero in (0, 1), the ends' values being of opposite signs: Newton from the
-    /// chord's zero, kept inside a bracket by bisection.
-    fn root(&self) -> f64 {
-        let (mut lo, mut hi) = (0.0, 1.0);
-        let g0 = self.c[0];
-        let mut t = g0 / (g0 - self.value(1.0));
+    /// A zero in (lo, hi), its values at the ends being of opposite signs: Newton from
+    /// the chord's zero, kept inside a bracket by bisection.
+    fn root(&self, (mut lo, mut hi): (f64, f64)) -> f64 {
+        let g0 = self.value(lo);
+        let mut t = lo + (hi - lo) * g0 / (g0 - self.value(hi));
         for _ in 0..40 {
             if !(t > lo && t < hi) {
                 t = 0.5 * (lo + hi);
@@ -621,78 +731,112 @@ impl Hermite {
         }
         t
     }
+
+    /// An extremum inside (0, 1) whose value has the sign opposite to both ends' (of one
+    /// sign): the curve crosses zero twice there, once on each side of it.
+    fn opposite_extremum(&self) -> Option<f64> {
+        let [g0, m0, c2, c3] = self.c;
+        // The slope m0 + 2·c2·t + 3·c3·t², its zeros by the cancellation-free formula.
+        let (a, b) = (3.0 * c3, 2.0 * c2);
+        let candidates = if a == 0.0 {
+            [-m0 / b, f64::NAN]
+        } else {
+            let disc = b * b - 4.0 * a * m0;
+            if disc < 0.0 {
+                return None;
+            }
+            let q = -0.5 * (b + disc.sqrt().copysign(b));
+            [q / a, m0 / q]
+        };
+        candidates
+            .into_iter()
+            .filter(|&t| t > 0.0 && t < 1.0 && self.value(t) * g0 < 0.0)
+            .min_by(|&x, &y| (self.value(x) * g0).total_cmp(&(self.value(y) * g0)))
+    }
+}
+
+/// A crossing located inside a step: its θ, the state there, and the function's values
+/// on either side of it (which say its direction).
+#[derive(Clone, Copy, Debug)]
+struct Crossing<const N: usize> {
+    theta: f64,
+    at: Block<N, 1>,
+    before: f64,
+    after: f64,
+}
+
+/// One end of a bracket of a root: θ, the function's value there, the state there.
+type Bracket<const N: usize> = (f64, f64, Block<N, 1>);
+
+/// The state a sub-step of θ·dt of the method takes `start` to (`rate`: the kick rate
+/// at `start`, as the step used it), in the replay's reusable buffers.
+fn substep_from<S: SplitHamiltonian<N>, U: Update, const N: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    fraction: &mut Option<ScaledSplitting>,
+    (start, rate): (&Block<N, 1>, &[Lanes<1>; N]),
+    theta: f64,
+) -> Block<N, 1> {
+    let mut b = *start;
+    match stepper {
+        // A processed method's sub-step starts from the corrected state: the whole
+        // method over θ·dt (its kernel's rate at `start` is not the one needed).
+        Stepper::Splitting(c) if c.processor.is_some() => {
+            substep::<S, U, N, 1>(sys, stepper, &mut b, theta)
+        }
+        Stepper::Splitting(c) => {
+            let scaled = fraction.get_or_insert_with(|| c.clone());
+            c.fraction_into(theta, scaled);
+            let mut r = *rate;
+            splitting_step::<S, U, N, 1>(sys, scaled, &mut b, &mut r);
+        }
+        Stepper::Rk4(h) => rk4_step::<S, U, N, 1>(sys, &mut b, h * theta),
+    }
+    b
 }
 
 /// Corrections from the Hermite estimate before the root finder falls back to bisection
 /// (which always ends: the bracket halves each time).
 const MAX_CORRECTIONS: usize = 8;
 
-/// The state where `f` crosses zero in the step from `start` (value `g0`, kick rate
-/// `rate` as the step used it) to `end` (value `g1`, of the other sign or zero), to
-/// within `ROOT_TOLERANCE` in θ: a first estimate from the cubic Hermite interpolant of
-/// `f` and its rate at the ends (when `f` reads the lanes' verbatim components, whose
-/// rates are the system's vector field), then secant corrections on the method's own
-/// sub-step inside a bracket that every evaluation narrows; done when a correction is
-/// below the tolerance (the root is then that close to the last sub-step's θ), or when
-/// the bracket is that narrow (the end of smaller |f|).
+/// The state where `f` crosses zero in the step from `start` (kick rate `rate` as the
+/// step used it), inside the bracket from `lo` to `hi` (θ, value, state; values of
+/// opposite signs, or zero at `hi`), to within `ROOT_TOLERANCE` in θ: a first estimate
+/// from `cubic`, the cubic Hermite interpolant of `f` and its rate at the step's ends
+/// (when `f` reads the lanes' verbatim components, whose rates are the system's vector
+/// field), then secant corrections on the method's own sub-step inside a bracket that
+/// every evaluation narrows; done when a correction is below the tolerance (the root is
+/// then that close to the last sub-step's θ), or when the bracket is that narrow (the
+/// end of smaller |f|).
 #[allow(clippy::too_many_arguments)]
 fn locate<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     sys: &S,
     stepper: &Stepper,
     fraction: &mut Option<ScaledSplitting>,
     f: &EventFunction,
-    verbatim: usize,
-    dt: f64,
-    (start, rate): (&Block<N, 1>, &[Lanes<1>; N]),
-    end: &Block<N, 1>,
-    (g0, g1): (f64, f64),
+    start: (&Block<N, 1>, &[Lanes<1>; N]),
+    cubic: Option<Hermite>,
+    (mut lo, mut g_lo, mut b_lo): Bracket<N>,
+    (mut hi, mut g_hi, mut b_hi): Bracket<N>,
 ) -> (f64, Block<N, 1>) {
-    if g1 == 0.0 {
-        return (1.0, *end);
+    if g_hi == 0.0 {
+        return (hi, b_hi);
     }
     let value = |b: &Block<N, 1>| {
         let mut y = [0.0; N];
         sys.to_public(&b.lane(0), &mut y);
         f.eval(&y)
     };
-    let mut substep = |theta: f64| {
-        let mut b = *start;
-        match stepper {
-            // A processed method's sub-step starts from the corrected state: the whole
-            // method over θ·dt (its kernel's rate at `start` is not the one needed).
-            Stepper::Splitting(c) if c.processor.is_some() => {
-                substep::<S, U, N, 1>(sys, stepper, &mut b, theta)
-            }
-            Stepper::Splitting(c) => {
-                let scaled = fraction.get_or_insert_with(|| c.clone());
-                c.fraction_into(theta, scaled);
-                let mut r = *rate;
-                splitting_step::<S, U, N, 1>(sys, scaled, &mut b, &mut r);
-            }
-            Stepper::Rk4(h) => rk4_step::<S, U, N, 1>(sys, &mut b, h * theta),
-        }
-        b
-    };
-    let cubic = (f.max_index() < verbatim).then(|| {
-        let m = |b: &Block<N, 1>| {
-            let mut ds = [[0.0; 1]; N];
-            sys.derivative(&b.s, &mut ds);
-            dt * f.rate_with(|i| b.s[i][0], |i| ds[i][0])
-        };
-        Hermite::new(g0, m(start), g1, m(end))
-    });
-    let (mut lo, mut g_lo, mut b_lo) = (0.0, g0, *start);
-    let (mut hi, mut g_hi, mut b_hi) = (1.0, g1, *end);
     let mut theta;
     let mut slope;
     match cubic.filter(|c| c.c.iter().all(|x| x.is_finite())) {
         Some(c) => {
-            theta = c.root();
+            theta = c.root((lo, hi));
             slope = c.slope(theta);
         }
         None => {
-            theta = g0 / (g0 - g1);
-            slope = g1 - g0;
+            theta = lo + (hi - lo) * g_lo / (g_lo - g_hi);
+            slope = (g_hi - g_lo) / (hi - lo);
         }
     }
     let mut previous: Option<(f64, f64)> = None;
@@ -708,7 +852,7 @@ fn locate<S: SplitHamiltonian<N>, U: Update, const N: usize>(
         // Never closer than half the tolerance to an end: a point just past a converged
         // estimate brackets the root at once.
         theta = theta.clamp(lo + margin, hi - margin);
-        let b = substep(theta);
+        let b = substep_from::<S, U, N>(sys, stepper, fraction, start, theta);
         let g = value(&b);
         if g == 0.0 {
             return (theta, b);
@@ -747,6 +891,76 @@ fn locate<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     } else {
         (hi, b_hi)
     }
+}
+
+/// The crossings of function `k` in the step from `start` (value `g0`, θ-rate `m0`)
+/// to `end` (`g1`, `m1`): one where the sign changes between the ends (whether or not
+/// a spec wants its direction: the caller sorts them out); two where it does not but
+/// the function is watched for grazing passes and the cubic Hermite curve through the
+/// ends dips to the other sign inside the step, confirmed by the sign of the method's
+/// own sub-step at the curve's extremum (the crossings are then located on either side
+/// of it); none otherwise.
+#[allow(clippy::too_many_arguments)]
+fn crossings_in_step<S: SplitHamiltonian<N>, U: Update, const N: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    plan: &EventPlan,
+    k: usize,
+    fraction: &mut Option<ScaledSplitting>,
+    start: (&Block<N, 1>, &[Lanes<1>; N]),
+    end: &Block<N, 1>,
+    (g0, g1): (f64, f64),
+    (m0, m1): (f64, f64),
+) -> [Option<Crossing<N>>; 2] {
+    let f = &plan.functions[k];
+    let changed = (g0 < 0.0 && g1 >= 0.0) || (g0 > 0.0 && g1 <= 0.0);
+    let grazing = plan.grazing[k] && may_graze(g0, m0, g1, m1);
+    if !changed && !grazing {
+        return [None, None];
+    }
+    let cubic = if plan.grazing[k] {
+        Some(Hermite::new(g0, m0, g1, m1))
+    } else {
+        // The rates are computed for the events watched for grazing passes only.
+        (f.max_index() < plan.verbatim).then(|| {
+            let m = |b: &Block<N, 1>| {
+                let mut ds = [[0.0; 1]; N];
+                sys.derivative(&b.s, &mut ds);
+                plan.dt * f.rate_with(|i| b.s[i][0], |i| ds[i][0])
+            };
+            Hermite::new(g0, m(start.0), g1, m(end))
+        })
+    };
+    let ends = ((0.0, g0, *start.0), (1.0, g1, *end));
+    if changed {
+        let (theta, at) = locate::<S, U, N>(sys, stepper, fraction, f, start, cubic, ends.0, ends.1);
+        return [Some(Crossing { theta, at, before: g0, after: g1 }), None];
+    }
+    let Some(cubic) = cubic.filter(|c| c.c.iter().all(|x| x.is_finite())) else {
+        return [None, None];
+    };
+    let Some(theta) = cubic.opposite_extremum() else {
+        return [None, None];
+    };
+    let at = substep_from::<S, U, N>(sys, stepper, fraction, start, theta);
+    let mut y = [0.0; N];
+    sys.to_public(&at.lane(0), &mut y);
+    let g = f.eval(&y);
+    if !(g * g0 <= 0.0) {
+        // The curve dipped; the method's own trajectory did not (or is not finite).
+        return [None, None];
+    }
+    if g == 0.0 {
+        // Touching zero at the extremum: one crossing into zero, none out of it.
+        return [Some(Crossing { theta, at, before: g0, after: 0.0 }), None];
+    }
+    let middle = (theta, g, at);
+    let (t1, at1) = locate::<S, U, N>(sys, stepper, fraction, f, start, Some(cubic), ends.0, middle);
+    let (t2, at2) = locate::<S, U, N>(sys, stepper, fraction, f, start, Some(cubic), middle, ends.1);
+    [
+        Some(Crossing { theta: t1, at: at1, before: g0, after: g }),
+        Some(Crossing { theta: t2, at: at2, before: g, after: g1 }),
+    ]
 }
 
 /// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
@@ -865,6 +1079,8 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     let Scratch {
         g_start,
         g_end,
+        m_start,
+        m_end,
         located,
         hits,
         fraction,
@@ -873,34 +1089,37 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     let reported = |b: &Block<N, 1>| stepper.reported::<S, U, N, 1>(sys, b).unwrap_or(*b);
     let mut before_reported = reported(&b);
     plan.values(sys, &before_reported.lane(0), g_start);
+    plan.rates(sys, &before_reported.lane(0), m_start);
     for j in 0..steps {
         let (before, before_monitor, before_rate) = (before_reported, monitor, rate);
         run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
         let after = reported(&b);
         before_reported = after;
         plan.values(sys, &after.lane(0), g_end);
+        plan.rates(sys, &after.lane(0), m_end);
         located.clear();
         located.resize(plan.functions.len(), None);
         hits.clear();
         for (e, spec) in plan.specs.iter().enumerate() {
             let k = plan.function_of[e];
-            if !spec.crossed(g_start[k], g_end[k]) {
-                continue;
-            }
-            let (theta, at) = *located[k].get_or_insert_with(|| {
-                locate::<S, U, N>(
+            let crossings = located[k].get_or_insert_with(|| {
+                crossings_in_step::<S, U, N>(
                     sys,
                     stepper,
+                    plan,
+                    k,
                     fraction,
-                    &plan.functions[k],
-                    plan.verbatim,
-                    plan.dt,
                     (&before, &before_rate),
                     &after,
                     (g_start[k], g_end[k]),
+                    (m_start[k], m_end[k]),
                 )
             });
-            hits.push((theta, e, at));
+            for c in crossings.iter().flatten() {
+                if spec.crossed(c.before, c.after) {
+                    hits.push((c.theta, e, c.at));
+                }
+            }
         }
         hits.sort_by(|x, y| x.0.total_cmp(&y.0));
         for &(theta, event, at) in hits.iter() {
@@ -927,6 +1146,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
             }
         }
         std::mem::swap(g_start, g_end);
+        std::mem::swap(m_start, m_end);
     }
     None
 }
