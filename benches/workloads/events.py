@@ -3,8 +3,9 @@
 rounds, for the leapfrog and yoshida4 at dt = P/1000 (G*M = 1, a = 1, e = 0.5, random
 orientation and phase): every step evaluates r·v on every orbit, and each of the two
 passages per orbit is located by root finding on the method's sub-steps. A third run
-watches a crossing that never fires (x through 100), which splits the cost into the
-per-step watch and the location of the events found.
+watches a crossing that never fires (x through 100): a crossing's watch also evaluates
+the system's vector field at every step (for two crossings inside one step), so it is
+the per-step cost of a crossing, not of the apsides' watch.
 """
 
 from __future__ import annotations

@@ -17,11 +17,6 @@ use crate::lanes::{Block, Lanes, Update};
 use crate::registry::SystemSpec;
 use crate::systems::{Fault, SplitHamiltonian};
 
-/// Steps between two looks at the event flags while events are watched: a flagged lane
-/// is replayed from the stretch's start, so a short stretch keeps that replay cheap (the
-/// fault checks keep their own, longer interval).
-pub const EVENT_CHECK_INTERVAL: u64 = 8;
-
 /// Width in θ (the fraction of the step) to which an event is located: 1e-12·|dt| in time.
 pub const ROOT_TOLERANCE: f64 = 1e-12;
 
@@ -411,19 +406,25 @@ impl EventPlan {
     }
 }
 
-/// Per lane: every function's value at the last step's end, and the last step of the
-/// stretch after which one changed sign; with the replay's reusable buffers.
+/// Per lane: every function's value (and for grazing passes its rate) at the last
+/// step's end, and the steps of the current chunk after which one changed sign; the
+/// state before the step a lane is about to cross in; the replay's reusable buffers.
 #[derive(Clone, Debug)]
 pub struct Watch<const N: usize, const L: usize> {
     previous: Vec<Lanes<L>>,
     /// Per function watched for grazing passes, its θ-rate at the last step's end.
     rates: Vec<Lanes<L>>,
-    /// Per lane, the step of the stretch (counted from 1) after which an event function
-    /// last changed sign, 0 when none did: an f64, so that recording it is one blend per
+    /// Per lane, bit j set when an event function changed sign in step j of the chunk
+    /// (or may have passed its value twice): a mask, so that recording it is one OR per
     /// vector of lanes, with no branch.
-    last: Lanes<L>,
-    /// Steps observed since the last `clear`.
-    steps: f64,
+    changed: [u64; L],
+    /// The lanes `observe` last found about to cross.
+    near: [bool; L],
+    /// Per lane, its state before the step after the last one observed, kept when its
+    /// function came within two of its last step's change of zero (about to cross), so
+    /// that the step it crosses in can be replayed alone rather than from the chunk's
+    /// start (the same bits either way); None when not kept this chunk.
+    saved: Vec<Option<Start<N>>>,
     scratch: Scratch<N>,
 }
 
@@ -545,27 +546,37 @@ impl<const N: usize, const L: usize> Watch<N, L> {
             } else {
                 Vec::new()
             },
-            last: [0.0; L],
-            steps: 0.0,
+            changed: [0; L],
+            near: [false; L],
+            saved: vec![None; L],
             scratch: Scratch::default(),
         })
     }
 
+    /// Records the changes of sign in step `j` of the chunk (the block now holds the
+    /// states after it, `s` as reported); returns whether a lane that has not changed
+    /// yet this chunk is about to (see `saved`).
     #[inline(always)]
-    pub fn observe<S: SplitHamiltonian<N>>(
+    fn observe<S: SplitHamiltonian<N>>(
         &mut self,
         sys: &S,
         plan: &EventPlan,
         s: &[Lanes<L>; N],
-    ) {
-        self.steps += 1.0;
-        let step = self.steps;
+        j: u64,
+    ) -> bool {
+        let bit = 1u64 << j;
+        let mut near = [false; L];
         let ds = plan.watches_grazing().then(|| {
             let mut ds = [[0.0; L]; N];
             sys.derivative(s, &mut ds);
             ds
         });
-        for (k, (f, previous)) in plan.functions.iter().zip(self.previous.iter_mut()).enumerate() {
+        for (k, (f, previous)) in plan
+            .functions
+            .iter()
+            .zip(self.previous.iter_mut())
+            .enumerate()
+        {
             let now = lane_values(sys, f, plan.verbatim, s);
             match ds.as_ref().filter(|_| plan.grazing[k]) {
                 Some(ds) => {
@@ -575,7 +586,8 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                         let changed = (a < 0.0 && b >= 0.0)
                             || (a > 0.0 && b <= 0.0)
                             || may_graze(a, m0[l], b, m1[l]);
-                        self.last[l] = if changed { step } else { self.last[l] };
+                        self.changed[l] |= if changed { bit } else { 0 };
+                        near[l] |= b.abs() <= 2.0 * (b - a).abs();
                     }
                     *m0 = m1;
                 }
@@ -583,27 +595,37 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                     for l in 0..L {
                         let (a, b) = (previous[l], now[l]);
                         let changed = (a < 0.0 && b >= 0.0) || (a > 0.0 && b <= 0.0);
-                        self.last[l] = if changed { step } else { self.last[l] };
+                        self.changed[l] |= if changed { bit } else { 0 };
+                        near[l] |= b.abs() <= 2.0 * (b - a).abs();
                     }
                 }
             }
             *previous = now;
         }
+        self.near = near;
+        (0..L).fold(false, |any, l| any | (near[l] & (self.changed[l] == 0)))
     }
 
-    pub fn clear(&mut self) {
-        self.last = [0.0; L];
-        self.steps = 0.0;
+    /// Keeps the states of the lanes `observe` found about to cross: the block's now,
+    /// before the step after `steps` steps.
+    #[cold]
+    fn save_near(&mut self, bs: &BlockState<N, L>, steps: u64) {
+        for l in 0..bs.lanes {
+            if self.near[l] && self.changed[l] == 0 {
+                self.saved[l] = Some(Start {
+                    step: steps,
+                    state: bs.block.lane(l),
+                    comp: bs.block.lane_comp(l),
+                    monitor: bs.monitor.as_ref().map(|m| m.lane(l)),
+                });
+            }
+        }
     }
 
-    /// Whether any lane's function changed sign since `clear`: one reduction, so a
-    /// stretch without events costs no per-lane branch.
-    #[inline(always)]
-    fn any_changed(&self) -> bool {
-        self.last
-            .iter()
-            .fold(0.0, |m: f64, &x| if x > m { x } else { m })
-            > 0.0
+    /// Forgets the chunk's changes and kept states.
+    fn clear(&mut self) {
+        self.changed = [0; L];
+        self.saved.iter_mut().for_each(|s| *s = None);
     }
 }
 
@@ -777,6 +799,8 @@ fn substep_from<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     (start, rate): (&Block<N, 1>, &[Lanes<1>; N]),
     theta: f64,
 ) -> Block<N, 1> {
+    #[cfg(test)]
+    tests::SUBSTEPS.with(|c| c.set(c.get() + 1));
     let mut b = *start;
     match stepper {
         // A processed method's sub-step starts from the corrected state: the whole
@@ -933,8 +957,17 @@ fn crossings_in_step<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     };
     let ends = ((0.0, g0, *start.0), (1.0, g1, *end));
     if changed {
-        let (theta, at) = locate::<S, U, N>(sys, stepper, fraction, f, start, cubic, ends.0, ends.1);
-        return [Some(Crossing { theta, at, before: g0, after: g1 }), None];
+        let (theta, at) =
+            locate::<S, U, N>(sys, stepper, fraction, f, start, cubic, ends.0, ends.1);
+        return [
+            Some(Crossing {
+                theta,
+                at,
+                before: g0,
+                after: g1,
+            }),
+            None,
+        ];
     }
     let Some(cubic) = cubic.filter(|c| c.c.iter().all(|x| x.is_finite())) else {
         return [None, None];
@@ -952,24 +985,65 @@ fn crossings_in_step<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     }
     if g == 0.0 {
         // Touching zero at the extremum: one crossing into zero, none out of it.
-        return [Some(Crossing { theta, at, before: g0, after: 0.0 }), None];
+        return [
+            Some(Crossing {
+                theta,
+                at,
+                before: g0,
+                after: 0.0,
+            }),
+            None,
+        ];
     }
     let middle = (theta, g, at);
-    let (t1, at1) = locate::<S, U, N>(sys, stepper, fraction, f, start, Some(cubic), ends.0, middle);
-    let (t2, at2) = locate::<S, U, N>(sys, stepper, fraction, f, start, Some(cubic), middle, ends.1);
+    let (t1, at1) = locate::<S, U, N>(
+        sys,
+        stepper,
+        fraction,
+        f,
+        start,
+        Some(cubic),
+        ends.0,
+        middle,
+    );
+    let (t2, at2) = locate::<S, U, N>(
+        sys,
+        stepper,
+        fraction,
+        f,
+        start,
+        Some(cubic),
+        middle,
+        ends.1,
+    );
     [
-        Some(Crossing { theta: t1, at: at1, before: g0, after: g }),
-        Some(Crossing { theta: t2, at: at2, before: g, after: g1 }),
+        Some(Crossing {
+            theta: t1,
+            at: at1,
+            before: g0,
+            after: g,
+        }),
+        Some(Crossing {
+            theta: t2,
+            at: at2,
+            before: g,
+            after: g1,
+        }),
     ]
 }
 
+/// Steps watched before the changes are looked at: a lane's changes in them are one
+/// 64-bit mask.
+const WINDOW: u64 = 64;
+
 /// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
-/// `first_step` steps) in stretches of `EVENT_CHECK_INTERVAL`, replaying after each the
-/// lanes whose event functions changed sign, from the stretch's start up to the last
-/// step that changed one. Their events go to `pending`; a lane that meets a terminal
-/// event stops there (unless a fault came first in the chunk: then it stops at the
-/// fault) and is parked at once. Returns whether a lane was parked. Inlined into the
-/// kernel, so that it is compiled for the kernel's vector instructions.
+/// `first_step` steps) in windows of `WINDOW`, watching the event functions after each
+/// step, then replays alone each lane whose functions changed sign in the window: from
+/// its state before the step of its one change when that was kept (`Watch::saved`), else
+/// from the window's start, up to its last change. Their events go to `pending`; a lane
+/// that meets a terminal event stops there (unless a fault came first in the chunk: then
+/// it stops at the fault) and is parked. Returns whether a lane was parked. Inlined into
+/// the kernel, so that it is compiled for the kernel's vector instructions.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
@@ -987,37 +1061,50 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
     let mut parked = false;
     let mut done = 0;
     while done < chunk {
-        let stretch = EVENT_CHECK_INTERVAL.min(chunk - done);
-        let (start, start_monitor) = (bs.block, bs.monitor);
+        let window = WINDOW.min(chunk - done);
+        let at = first_step + done;
+        // The chunk's start copy serves the first window.
+        let window_start = (done > 0).then(|| (bs.block, bs.monitor));
         watch.clear();
-        run_steps::<S, U, N, L>(
-            sys,
-            stepper,
-            &mut bs.block,
-            rate,
-            &mut bs.monitor,
-            stretch,
-            Some((&mut *watch, plan)),
-        );
+        for j in 0..window {
+            run_steps::<S, U, N, L>(sys, stepper, &mut bs.block, rate, &mut bs.monitor, 1);
+            let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
+            let s = &reported.as_ref().unwrap_or(&bs.block).s;
+            if watch.observe(sys, plan, s, j) {
+                watch.save_near(bs, at + j + 1);
+            }
+        }
+        done += window;
+        if watch.changed[..bs.lanes].iter().all(|&m| m == 0) {
+            continue;
+        }
+        let (start_block, start_monitor) = match &window_start {
+            Some((b, m)) => (b, m.as_ref()),
+            None => (&chunk_start.block, chunk_start.monitor.as_ref()),
+        };
         let mut stopped = false;
-        let flagged = watch.any_changed();
-        for lane in 0..if flagged { bs.lanes } else { 0 } {
-            let steps = watch.last[lane] as u64;
-            if steps == 0 || !bs.running(lane) {
+        for lane in 0..bs.lanes {
+            let mask = watch.changed[lane];
+            if mask == 0 || !bs.running(lane) {
                 continue;
             }
-            let at = first_step + done;
-            let lane_start = Start {
-                state: start.lane(lane),
-                comp: start.lane_comp(lane),
-                monitor: start_monitor.as_ref().map(|m| m.lane(lane)),
+            // Steps from the window's start up to the last change.
+            let through = at + u64::from(64 - mask.leading_zeros());
+            let start = match watch.saved[lane] {
+                Some(kept) if mask.is_power_of_two() && kept.step + 1 == through => kept,
+                _ => Start {
+                    step: at,
+                    state: start_block.lane(lane),
+                    comp: start_block.lane_comp(lane),
+                    monitor: start_monitor.map(|m| m.lane(lane)),
+                },
             };
             let Some(event_stop) = replay_lane::<S, U, N>(
                 sys,
                 stepper,
                 plan,
-                &lane_start,
-                (lane, at, steps),
+                &start,
+                (lane, through - start.step),
                 pending,
                 &mut watch.scratch,
             ) else {
@@ -1044,7 +1131,6 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             *rate = initial_rate(sys, stepper, &mut bs.block);
             parked = true;
         }
-        done += stretch;
     }
     parked
 }
@@ -1054,21 +1140,23 @@ pub fn drop_from<const N: usize>(pending: &mut Vec<Found<N>>, lane: usize, step:
     pending.retain(|f| f.lane != lane || f.step < step);
 }
 
-/// One lane at the start of a stretch.
+/// One lane before a step: its state after `step` steps.
+#[derive(Clone, Copy, Debug)]
 struct Start<const N: usize> {
+    step: u64,
     state: [f64; N],
     comp: [f64; N],
     monitor: Option<Monitor<1>>,
 }
 
-/// Replays one flagged lane from `start` (after `first_step` steps) for `steps` steps,
-/// records its events in `found`, and returns its stop at its first terminal event.
+/// Replays one flagged lane from `start` for `steps` steps, records its events in
+/// `found`, and returns its stop at its first terminal event.
 fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     sys: &S,
     stepper: &Stepper,
     plan: &EventPlan,
     start: &Start<N>,
-    (lane, first_step, steps): (usize, u64, u64),
+    (lane, steps): (usize, u64),
     found: &mut Vec<Found<N>>,
     scratch: &mut Scratch<N>,
 ) -> Option<Stop<N>> {
@@ -1092,7 +1180,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     plan.rates(sys, &before_reported.lane(0), m_start);
     for j in 0..steps {
         let (before, before_monitor, before_rate) = (before_reported, monitor, rate);
-        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1);
         let after = reported(&b);
         before_reported = after;
         plan.values(sys, &after.lane(0), g_end);
@@ -1126,7 +1214,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
             found.push(Found {
                 lane,
                 event,
-                step: first_step + j,
+                step: start.step + j,
                 theta,
                 state: at.lane(0),
             });
@@ -1137,7 +1225,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
                 }
                 return Some(Stop {
                     fault: Fault::Event,
-                    step: first_step + j,
+                    step: start.step + j,
                     state: at.lane(0),
                     comp: at.lane_comp(0),
                     max_energy_error: m.map_or(f64::NAN, |m| m.max_de[0]),
@@ -1197,6 +1285,42 @@ pub fn next_point_after(plan: &EventPlan, step: u64) -> Option<u64> {
 mod tests {
     use super::*;
     use crate::engine::Advance;
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Sub-steps the locator took on this thread.
+        pub(super) static SUBSTEPS: Cell<usize> = const { Cell::new(0) };
+    }
+
+    /// The locator's cost per event, in sub-steps of the method: a lone orbit (run on
+    /// the calling thread) at dt = P/1000, like the cost benchmark's.
+    #[test]
+    fn an_apsis_takes_at_most_three_sub_steps_from_the_hermite_estimate() {
+        let spec = kepler();
+        for (e, method, most) in [
+            (0.5, "leapfrog", 3.0),
+            (0.5, "yoshida4", 2.0),
+            (0.9, "leapfrog", 3.0),
+        ] {
+            let rp = 1.0 - e;
+            let y = [rp, 0.0, 0.0, 0.0, ((1.0 + e) / rp).sqrt(), 0.0];
+            let dt = std::f64::consts::TAU / 1000.0;
+            let mut engine = spec.engine(method, dt, true, false, &y).unwrap();
+            engine
+                .set_events(apsides(&spec, false), None, verbatim_components(&spec))
+                .unwrap();
+            SUBSTEPS.with(|c| c.set(0));
+            engine.advance(Advance::steps(10_250)).unwrap();
+            let events = engine.take_events().len();
+            assert_eq!(events, 20, "{method} e = {e}");
+            let per_event = SUBSTEPS.with(|c| c.get()) as f64 / events as f64;
+            eprintln!("{method}, e = {e}: {per_event} sub-steps per event");
+            assert!(
+                per_event <= most,
+                "{method} e = {e}: {per_event} sub-steps per event"
+            );
+        }
+    }
 
     fn kepler() -> SystemSpec {
         SystemSpec::parse(

@@ -158,10 +158,9 @@ pub(crate) fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const
     rate: &mut [Lanes<L>; N],
     monitor: &mut Option<Monitor<L>>,
     steps: u64,
-    mut watch: Option<(&mut Watch<N, L>, &EventPlan)>,
 ) {
-    // Unmonitored, unwatched splitting steps take the register-resident path.
-    if let (Stepper::Splitting(c), None, None) = (stepper, monitor.as_ref(), watch.as_ref()) {
+    // Unmonitored splitting steps take the register-resident path.
+    if let (Stepper::Splitting(c), None) = (stepper, monitor.as_ref()) {
         return splitting_steps::<S, U, N, L>(sys, c, b, rate, steps);
     }
     for _ in 0..steps {
@@ -176,14 +175,10 @@ pub(crate) fn run_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const
                 sys.kick_rate(b, rate);
             }
         }
-        // The monitor and the event functions see the states as reported.
-        let reported = stepper.reported::<S, U, N, L>(sys, b);
-        let s = &reported.as_ref().unwrap_or(b).s;
+        // The monitor sees the states as reported.
         if let Some(m) = monitor.as_mut() {
-            m.observe(sys, s);
-        }
-        if let Some((w, plan)) = watch.as_mut() {
-            w.observe(sys, plan, s);
+            let reported = stepper.reported::<S, U, N, L>(sys, b);
+            m.observe(sys, &reported.as_ref().unwrap_or(b).s);
         }
     }
 }
@@ -240,7 +235,7 @@ pub(crate) fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize, con
     for j in 0..chunk {
         let (prev, prev_comp, prev_monitor) = (b.lane(0), b.lane_comp(0), monitor);
         b.closest = [f64::INFINITY];
-        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1, None);
+        run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, &mut monitor, 1);
         if let Some(fault) = lane_fault(sys, &prev, &b.lane(0), b.closest[0]) {
             return Some(Stop {
                 fault,
@@ -343,7 +338,6 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                     &mut rate,
                     &mut bs.monitor,
                     chunk,
-                    None,
                 );
                 false
             }
