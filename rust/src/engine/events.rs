@@ -1302,7 +1302,7 @@ mod tests {
             (0.5, "yoshida4", 2.0),
             (0.9, "leapfrog", 3.0),
         ] {
-            let rp = 1.0 - e;
+            let rp: f64 = 1.0 - e;
             let y = [rp, 0.0, 0.0, 0.0, ((1.0 + e) / rp).sqrt(), 0.0];
             let dt = std::f64::consts::TAU / 1000.0;
             let mut engine = spec.engine(method, dt, true, false, &y).unwrap();
