@@ -1311,8 +1311,12 @@ mod tests {
                 .unwrap();
             SUBSTEPS.with(|c| c.set(0));
             engine.advance(Advance::steps(10_250)).unwrap();
+            // About 20 apsides in 10.25 orbits (a coarse method's orbit precesses).
             let events = engine.take_events().len();
-            assert_eq!(events, 20, "{method} e = {e}");
+            assert!(
+                (18..=22).contains(&events),
+                "{method} e = {e}: {events} events"
+            );
             let per_event = SUBSTEPS.with(|c| c.get()) as f64 / events as f64;
             eprintln!("{method}, e = {e}: {per_event} sub-steps per event");
             assert!(
