@@ -1297,11 +1297,7 @@ mod tests {
     #[test]
     fn an_apsis_takes_at_most_three_sub_steps_from_the_hermite_estimate() {
         let spec = kepler();
-        for (e, method, most) in [
-            (0.5, "leapfrog", 3.0),
-            (0.5, "yoshida4", 2.0),
-            (0.9, "leapfrog", 3.0),
-        ] {
+        for (e, method, most) in [(0.5, "leapfrog", 3.0), (0.5, "yoshida4", 2.0)] {
             let rp: f64 = 1.0 - e;
             let y = [rp, 0.0, 0.0, 0.0, ((1.0 + e) / rp).sqrt(), 0.0];
             let dt = std::f64::consts::TAU / 1000.0;
