@@ -228,76 +228,59 @@ def work_precision(ctx: Context) -> dict[str, Any]:
         return timed
 
     for level, tol, factor in ((1e-12, 1e-15, 2.0), (1e-8, 1e-9, 4.0)):
-        cands = _candidates(curves, level, 2)
-        h = heyoka.get(tol)
-        if not cands or h is None:
-            why = "heyoka unavailable" if h is None else "no keplerfast configuration reached it"
-            targets.append(ctx.target(
-                f"energy error ≤ {level:g} at least {factor:g}× faster than heyoka at tol {tol:g}",
-                None, factor, "higher", why_missing=why))
-            continue
-
-
-        makers = [kf_maker(c, p) for c, p in cands]
-        makers.append(lambda: ctx.peer("heyoka-batch", y0, periods * 1000, PERIOD / 1000, tol=tol,
-                                       label=f"heyoka tol {tol:g}"))
-        got = ctx.interleave(makers)
-        hm = got[-1]
-        kms = [m for m in got[:-1] if m is not None and m.max_energy_error is not None
-               and m.max_energy_error <= level]
-        if hm is None or not kms:
-            targets.append(ctx.target(
-                f"energy error ≤ {level:g} at least {factor:g}× faster than heyoka at tol {tol:g}",
-                None, factor, "higher", why_missing="head-to-head re-run failed"))
-            continue
-        km = min(kms, key=lambda m: m.seconds)
-        sp = hm.seconds / km.seconds
-        ctx.say(f"  head-to-head ≤ {level:g}: " + ", ".join(
-            f"{m.label} {fmt_s(m.seconds)} ({m.repeats} reps, spread {m.spread:.0%})" for m in got[:-1] if m)
-            + f"; heyoka tol {tol:g} {fmt_s(hm.seconds)} ({hm.repeats} reps, spread {hm.spread:.0%}, "
-            f"final error {hm.final_energy_error:.1e})")
-        t = ctx.target(
-            f"energy error ≤ {level:g} at least {factor:g}× faster than heyoka at tol {tol:g}",
-            sp, factor, "higher",
-            shown=f"{km.label} {fmt_s(km.seconds)} (max error {km.max_energy_error:.1e}) vs heyoka "
-                  f"{fmt_s(hm.seconds)}: {faster(sp)}",
-            of=[km, hm], ratio_of=(hm, km))
-        t["keplerfast"] = km
-        t["heyoka"] = hm
-        targets.append(t)
+        targets.append(head_to_head(
+            ctx, kf_maker, y0, periods, curves, level, tol, speedup=True, limit=factor, heyoka_ran=tol in heyoka,
+            text=f"energy error ≤ {level:g} at least {factor:g}× faster than heyoka at tol {tol:g}"))
     # The same without a Kepler solver (what a problem without an exact drift can expect).
+    generic = [c for c in curves if c["kind"] == "keplerfast" and not _exact_drift(c["method"])]
     for level, tol, limit in ((1e-12, 1e-15, 0.5), (1e-8, 1e-9, 0.25)):
-        text = f"no Kepler solver: energy error ≤ {level:g} in ≤ {limit:g}× heyoka's time at tol {tol:g}"
-        generic = [c for c in curves if c["kind"] == "keplerfast" and not _exact_drift(c["method"])]
-        cands = _candidates(generic, level, 2)
-        h = heyoka.get(tol)
-        if not cands or h is None:
-            targets.append(ctx.target(text, None, limit, "lower",
-                                      why_missing="heyoka unavailable" if h is None
-                                      else "no keplerfast configuration reached it"))
-            continue
-        makers = [kf_maker(c, p) for c, p in cands]
-        makers.append(lambda: ctx.peer("heyoka-batch", y0, periods * 1000, PERIOD / 1000, tol=tol,
-                                       label=f"heyoka tol {tol:g}"))
-        got = ctx.interleave(makers)
-        hm = got[-1]
-        kms = [m for m in got[:-1] if m is not None and m.max_energy_error is not None
-               and m.max_energy_error <= level]
-        if hm is None or not kms:
-            targets.append(ctx.target(text, None, limit, "lower", why_missing="head-to-head re-run failed"))
-            continue
-        km = min(kms, key=lambda m: m.seconds)
-        ratio = km.seconds / hm.seconds
-        ctx.say(f"  head-to-head, no Kepler solver, ≤ {level:g}: " + ", ".join(
-            f"{m.label} {fmt_s(m.seconds)} ({m.repeats} reps, spread {m.spread:.0%})" for m in got[:-1] if m)
-            + f"; heyoka tol {tol:g} {fmt_s(hm.seconds)} ({hm.repeats} reps, spread {hm.spread:.0%})")
-        targets.append(ctx.target(text, ratio, limit, "lower",
-                                  shown=f"{km.label} {fmt_s(km.seconds)} (max error {km.max_energy_error:.1e}) "
-                                        f"vs heyoka {fmt_s(hm.seconds)}: {ratio:.2f}×, {faster(1 / ratio)}",
-                                  of=[km, hm], ratio_of=(km, hm)))
+        targets.append(head_to_head(
+            ctx, kf_maker, y0, periods, generic, level, tol, speedup=False, limit=limit, heyoka_ran=tol in heyoka,
+            text=f"no Kepler solver: energy error ≤ {level:g} in ≤ {limit:g}× heyoka's time at tol {tol:g}",
+            heading="no Kepler solver, "))
     return {"n": n, "periods": periods, "threads": 1, "curves": curves, "summary": summary,
             "targets": targets, "levels": list(LEVELS)}
 
+
+def head_to_head(ctx: Context, kf_maker: Any, y0: Any, periods: int, curves: list[dict], level: float,
+                 tol: float, speedup: bool, limit: float, text: str, heading: str = "",
+                 heyoka_ran: bool = True) -> dict[str, Any]:
+    """The two fastest curves of `curves` reaching `level` against heyoka at `tol`, re-timed
+    in interleaved rounds; the target is heyoka's time ÷ keplerfast's (`speedup`, at least
+    `limit`) or keplerfast's ÷ heyoka's (at most `limit`). `heyoka_ran`: heyoka ran at `tol`
+    in the sweep (else it is not installed, and nothing is re-timed)."""
+    direction = "higher" if speedup else "lower"
+    cands = _candidates(curves, level, 2)
+
+    def heyoka_run():
+        return ctx.peer("heyoka-batch", y0, periods * 1000, PERIOD / 1000, tol=tol, label=f"heyoka tol {tol:g}")
+
+    if not heyoka_ran:
+        return ctx.target(text, None, limit, direction, why_missing="heyoka unavailable")
+    if not cands:
+        return ctx.target(text, None, limit, direction, why_missing="no keplerfast configuration reached it")
+    got = ctx.interleave([kf_maker(c, p) for c, p in cands] + [heyoka_run])
+    hm = got[-1]
+    if hm is None:
+        return ctx.target(text, None, limit, direction, why_missing="heyoka unavailable")
+    kms = [m for m in got[:-1] if m is not None and m.max_energy_error is not None and m.max_energy_error <= level]
+    if not kms:
+        return ctx.target(text, None, limit, direction, why_missing="head-to-head re-run failed")
+    km = min(kms, key=lambda m: m.seconds)
+    ctx.say(f"  head-to-head, {heading}≤ {level:g}: " + ", ".join(
+        f"{m.label} {fmt_s(m.seconds)} ({m.repeats} reps, spread {m.spread:.0%})" for m in got[:-1] if m)
+        + f"; heyoka tol {tol:g} {fmt_s(hm.seconds)} ({hm.repeats} reps, spread {hm.spread:.0%}, "
+        f"final error {hm.final_energy_error:.1e})")
+    against = f"{km.label} {fmt_s(km.seconds)} (max error {km.max_energy_error:.1e}) vs heyoka {fmt_s(hm.seconds)}"
+    if speedup:
+        value, shown, ratio_of = hm.seconds / km.seconds, f"{against}: {faster(hm.seconds / km.seconds)}", (hm, km)
+    else:
+        ratio = km.seconds / hm.seconds
+        value, shown, ratio_of = ratio, f"{against}: {ratio:.2f}×, {faster(1 / ratio)}", (km, hm)
+    t = ctx.target(text, value, limit, direction, shown=shown, of=[km, hm], ratio_of=ratio_of)
+    t["keplerfast"] = km
+    t["heyoka"] = hm
+    return t
 
 def refine(curves: list[dict], levels: Any, measure: Any, generic_only: Any = lambda c: False) -> None:
     """Add to each keplerfast curve that crosses a level between two grid points the point
