@@ -115,8 +115,8 @@ def test_the_long_double_reference_agrees_with_mpmath(name, eccentricities, span
 # many periods that conditioning is far above 4). `k` is the measured worst case of each
 # regime's 10^4 pairs, rounded up: P/10 0.68, half a period 1.84, 100 periods 0.68,
 # e 0.7-0.9 2.66, e 0.9-0.999 0.90, 1 - e small 1.00, near-parabolic 0.89, hyperbola near
-# 1 2.20, far hyperbola 8.0 (12 eps |r| at a conditioning of 1, drifts of hundreds of
-# sqrt(q³/GM) in the scalar solver's hyperbolic form: a solver error still left).
+# 1 1.68, far hyperbola 0.70 (6.0 eps |r| at a conditioning of 2.9; 99.8% of its pairs
+# within 4 eps |r|).
 PAIR_BOUNDS = {
     "drift steps P/137.3, e < 0.9": 0.0,
     "drift steps P/10, e < 0.9": 1.0,
@@ -126,8 +126,8 @@ PAIR_BOUNDS = {
     "ellipse e 0.9 to 0.999": 1.5,
     "ellipse 1 - e 1e-8 to 1e-3": 1.5,
     "near-parabolic |e - 1| < 1e-6": 1.5,
-    "hyperbola e 1 + 1e-6 to 1.1": 3.0,
-    "hyperbola e 1.1 to 100": 9.0,
+    "hyperbola e 1 + 1e-6 to 1.1": 2.0,
+    "hyperbola e 1.1 to 100": 1.0,
 }
 
 

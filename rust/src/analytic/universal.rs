@@ -276,6 +276,10 @@ struct Orbit {
     /// cross product).
     hyp_a: f64,
     hyp_b: f64,
+    /// `A - 1` and `B - 1` (for `g`), the large one's as `|beta| +- eta sb`, a sum of
+    /// like-signed terms.
+    hyp_a_m1: f64,
+    hyp_b_m1: f64,
 }
 
 /// Everything the solver needs at one value of `s`.
@@ -308,37 +312,10 @@ fn evaluate(o: &Orbit, s: f64, tau: f64) -> Eval {
         beta,
         sb,
         ib,
-        hyp_a,
-        hyp_b,
+        ..
     } = *o;
     if far_hyperbolic(beta, s) {
-        // Hyperbola, x = sqrt(-beta) s >~ 1.6.  When the orbit starts far
-        // out, eta G2 and zeta G3 (and G1 and eta G2) grow like e^(2|H0|)
-        // and cancel.  With e sinh(H0 + x) = (A e^x - B e^-x)/2,
-        // e cosh(H0 + x) = (A e^x + B e^-x)/2 and zeta = |beta| + 1 this is
-        // hyperbolic Kepler's equation, in which nothing large cancels:
-        //   F |beta|^(3/2) = e sinh(H0 + x) - e sinh H0 - x - n tau
-        //   r |beta|       = e cosh(H0 + x) - 1
-        //   g |beta|^(3/2) = e sinh(H0 + x) - e sinh H0 - sinh x
-        let x = sb * s;
-        let ex = (0.5 * x).exp();
-        let ei = 1.0 / ex;
-        let sh = 0.5 * (ex - ei);
-        let ch = 0.5 * (ex + ei);
-        let sinhx = 2.0 * sh * ch;
-        let g1 = sinhx / sb;
-        let g = [1.0 + 2.0 * sh * sh, g1, 2.0 * sh * sh * ib, (g1 - s) * ib];
-        let ap = 0.5 * hyp_a * (ex * ex);
-        let bm = 0.5 * hyp_b * (ei * ei);
-        let d = (ap - bm) - eta * sb;
-        let ib3 = ib / sb;
-        return Eval {
-            g,
-            gg: (d - sinhx) * ib3,
-            f: (d - x) * ib3 - tau,
-            fp: ((ap + bm) - 1.0) * ib,
-            fpp: (ap - bm) / sb,
-        };
+        return far_evaluate(o, s, (0.5 * (sb * s)).exp(), tau);
     }
     let g = g_functions(beta, sb, ib, s);
     Eval {
@@ -348,6 +325,67 @@ fn evaluate(o: &Orbit, s: f64, tau: f64) -> Eval {
         fp: 1.0 + eta * g[1] + zeta * g[2],
         fpp: eta * g[0] + zeta * g[1],
     }
+}
+
+/// `evaluate`'s far-hyperbolic form at `s`, given `ex = e^(x/2)`, `x = sqrt(-beta) s >~ 1.6`.
+///
+/// When the orbit starts far out, eta G2 and zeta G3 (and G1 and eta G2) grow like
+/// e^(2|H0|) and cancel.  With e sinh(H0 + x) = (A e^x - B e^-x)/2,
+/// e cosh(H0 + x) = (A e^x + B e^-x)/2 and zeta = |beta| + 1 this is hyperbolic
+/// Kepler's equation, in which nothing large cancels:
+///   F |beta|^(3/2) = e sinh(H0 + x) - e sinh H0 - x - n tau
+///   r |beta|       = e cosh(H0 + x) - 1
+///   g |beta|^(3/2) = e sinh(H0 + x) - e sinh H0 - sinh x
+///                  = sinh(x/2) ((A - 1) e^(x/2) + (B - 1) e^(-x/2))
+/// The last form of `g`: the first one cancels by e/(e - 1) from near the pericentre
+/// (measured: 7.6 eps |r| at e < 1.5, 2.8 in the product form).
+#[inline]
+fn far_evaluate(o: &Orbit, s: f64, ex: f64, tau: f64) -> Eval {
+    let Orbit {
+        eta,
+        sb,
+        ib,
+        hyp_a,
+        hyp_b,
+        hyp_a_m1,
+        hyp_b_m1,
+        ..
+    } = *o;
+    let x = sb * s;
+    let ei = 1.0 / ex;
+    let sh = 0.5 * (ex - ei);
+    let ch = 0.5 * (ex + ei);
+    let sinhx = 2.0 * sh * ch;
+    let g1 = sinhx / sb;
+    let g = [1.0 + 2.0 * sh * sh, g1, 2.0 * sh * sh * ib, (g1 - s) * ib];
+    let ap = 0.5 * hyp_a * (ex * ex);
+    let bm = 0.5 * hyp_b * (ei * ei);
+    let d = (ap - bm) - eta * sb;
+    let ib3 = ib / sb;
+    Eval {
+        g,
+        gg: sh * (hyp_a_m1 * ex + hyp_b_m1 * ei) * ib3,
+        f: (d - x) * ib3 - tau,
+        fp: ((ap + bm) - 1.0) * ib,
+        fpp: (ap - bm) / sb,
+    }
+}
+
+/// What the Lagrange coefficients need at the root `s` (to round-off).
+///
+/// In the far-hyperbolic form everything is a function of `e^(x/2)`, which a double `s`
+/// fixes only to `x` ulp (x up to ~10 for drifts of hundreds of periods' worth of mean
+/// anomaly: measured 11.7 eps |r| at e > 3): one more Newton step, below an ulp of `s`,
+/// moves `e^(x/2)` to the root to first order.
+#[inline]
+fn root_at(o: &Orbit, s: f64, tau: f64) -> Result<Root, SolverError> {
+    let ev = evaluate(o, s, tau);
+    if !far_hyperbolic(o.beta, s) {
+        return root_of(&ev);
+    }
+    let ds = -ev.f / ev.fp;
+    let ex = (0.5 * (o.sb * s)).exp();
+    root_of(&far_evaluate(o, s + ds, ex + ex * (0.5 * o.sb * ds), tau))
 }
 
 /// Result of the solver: `G1, G2, G1 + eta G2, r` at the root.
@@ -454,6 +492,8 @@ pub(crate) fn cold_starter(eta: f64, zeta: f64, beta: f64, tau: f64) -> f64 {
         ib,
         hyp_a: 0.0,
         hyp_b: 0.0,
+        hyp_a_m1: 0.0,
+        hyp_b_m1: 0.0,
     };
     starter(&orbit, beta.abs() * sb * tau, tau)
 }
@@ -541,7 +581,7 @@ fn solve(o: &Orbit, tau: f64, mt: f64) -> Result<(Root, u32), SolverError> {
                 // Converged: s + ds is the root to round-off.
                 let sn = s + ds;
                 if far_hyperbolic(beta, s) || far_hyperbolic(beta, sn) {
-                    return root_of(&evaluate(o, sn, tau)).map(|r| (r, it + 1));
+                    return root_at(o, sn, tau).map(|r| (r, it + 1));
                 }
                 // Carry G and r there by Taylor expansion instead of a new
                 // evaluation (remainder <= (1e-3)^5 / 120; d2r/ds2 = 1 - beta r).
@@ -579,7 +619,7 @@ fn solve(o: &Orbit, tau: f64, mt: f64) -> Result<(Root, u32), SolverError> {
                 // the root lies where the G-functions overflow
                 return Err(SolverError::NonFinite);
             }
-            return root_of(&evaluate(o, hi, tau)).map(|r| (r, it + 1));
+            return root_at(o, hi, tau).map(|r| (r, it + 1));
         }
         s = mid;
     }
@@ -728,17 +768,22 @@ pub(crate) fn lagrange_with_iterations(
         // below the resolution of the solver's unit: first order is exact
         return Ok((LagrangeCoefficients { g: tr, ..ZERO }, 0));
     }
-    let (mut hyp_a, mut hyp_b) = (0.0, 0.0);
+    let (mut hyp_a, mut hyp_b, mut hyp_a_m1, mut hyp_b_m1) = (0.0, 0.0, 0.0, 0.0);
     if beta < 0.0 {
         let h = (r0v * ir0).cross(&(v0v * ivc)); // solver units
         let e2 = 1.0 - beta * h.norm_squared(); // 1 + |beta| h^2
         let es = eta_s * sb;
+        // zeta - 1 = -beta
         if es < 0.0 {
             hyp_b = zeta - es;
+            hyp_b_m1 = -beta - es;
             hyp_a = e2 / hyp_b;
+            hyp_a_m1 = hyp_a - 1.0;
         } else {
             hyp_a = zeta + es;
+            hyp_a_m1 = -beta + es;
             hyp_b = e2 / hyp_a;
+            hyp_b_m1 = hyp_b - 1.0;
         }
     }
     let orbit = Orbit {
@@ -749,6 +794,8 @@ pub(crate) fn lagrange_with_iterations(
         ib,
         hyp_a,
         hyp_b,
+        hyp_a_m1,
+        hyp_b_m1,
     };
     let (root, iters) = solve(&orbit, tau, n * tau)?;
     let r = root.r; // |r(t)| / |r0|
