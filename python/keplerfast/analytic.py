@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from . import _plan
 from . import _validation as check
 
 FloatArray = NDArray[np.float64]
@@ -154,8 +155,6 @@ def areal_velocity(y: ArrayLike) -> FloatArray:
 def propagate_kepler(gm: float, y0: ArrayLike, t: ArrayLike) -> FloatArray:
     """The exact two-body solution (universal variables) from `y0` `(..., 6)` at time(s)
     `t`: a scalar `t` gives `(..., 6)`, a 1-D `t` of length k gives `(..., k, 6)`."""
-    from . import _plan
-
     gm = check.positive("gm", gm)
     raw = check.state_array("y0", y0, 6)
     times = check.real_array("t", t)
@@ -165,14 +164,13 @@ def propagate_kepler(gm: float, y0: ArrayLike, t: ArrayLike) -> FloatArray:
     _plan.propagation_footprint(n, k).check(
         _plan.default_memory_limit(), _plan.DEFAULT_LIMIT, "propagate fewer states or times per call"
     )
-    times = check.float_array("t", times)
-    if not np.all(np.isfinite(times)):
+    tt = np.ascontiguousarray(times, dtype=np.float64).reshape(-1)
+    if not np.isfinite(tt).all():
         raise ValueError("t: every time must be finite")
     # No pass over the states here: the core writes NaN rows for states holding a NaN
     # and finds an infinite value before any work. Copied only when not float64 C order.
     s = np.require(raw, np.float64, ["C_CONTIGUOUS", "ALIGNED"])
     del raw
-    tt = np.ascontiguousarray(np.atleast_1d(times))
     out, failed = _core.propagate_kepler(gm, s.reshape(-1, 6), tt)
     if out is None:
         bad = np.unravel_index(failed, s.shape)

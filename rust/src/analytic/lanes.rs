@@ -54,7 +54,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use super::dd::{two_prod, two_sum, Dd};
+use super::dd::{fast_two_sum, two_prod, two_sum, Dd};
 use super::universal::{self, LagrangeCoefficients, SolverError};
 use crate::lanes::Lanes;
 
@@ -73,6 +73,57 @@ const CANCELLATION: f64 = 4.0;
 /// The scale window in which no intermediate can under- or overflow (checked per lane).
 const SCALE_MIN: f64 = 1e-100;
 const SCALE_MAX: f64 = 1e100;
+
+/// How the increments' error-free products `a b = p + e` (`p` the rounded product) are
+/// formed. `e` is exact either way wherever the lane form runs (no product under- or
+/// overflows there), so both give the same bits and the choice is one of speed.
+pub trait ExactProduct {
+    fn two_prod(a: f64, b: f64) -> (f64, f64);
+}
+
+/// Dekker's split product (`dd::two_prod`): correctly rounded `+ - *` only, about 17
+/// operations; for every kernel.
+pub struct SplitProduct;
+
+/// `e = fma(a, b, -p)`: two operations, for kernels compiled with FMA (elsewhere a fused
+/// multiply-add is a library call).
+pub struct FusedProduct;
+
+impl ExactProduct for SplitProduct {
+    #[inline(always)]
+    fn two_prod(a: f64, b: f64) -> (f64, f64) {
+        two_prod(a, b)
+    }
+}
+
+impl ExactProduct for FusedProduct {
+    #[inline(always)]
+    fn two_prod(a: f64, b: f64) -> (f64, f64) {
+        let p = a * b;
+        (p, a.mul_add(b, -p))
+    }
+}
+
+/// `Dd::mul`, `Dd::mul_f` and `Dd::prod` with the products of `P`.
+#[inline(always)]
+fn dd_mul<P: ExactProduct>(a: Dd, b: Dd) -> Dd {
+    let (p, e) = P::two_prod(a.hi, b.hi);
+    let (hi, lo) = fast_two_sum(p, e + (a.hi * b.lo + a.lo * b.hi));
+    Dd { hi, lo }
+}
+
+#[inline(always)]
+fn dd_mul_f<P: ExactProduct>(a: Dd, b: f64) -> Dd {
+    let (p, e) = P::two_prod(a.hi, b);
+    let (hi, lo) = fast_two_sum(p, e + a.lo * b);
+    Dd { hi, lo }
+}
+
+#[inline(always)]
+fn dd_prod<P: ExactProduct>(a: f64, b: f64) -> Dd {
+    let (hi, lo) = P::two_prod(a, b);
+    Dd { hi, lo }
+}
 
 /// How a lane's drift was solved.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -154,11 +205,10 @@ fn duplicate(beta: f64, g0: f64, g1: f64, g2: f64, g3: f64) -> (f64, f64, f64, f
     (1.0 - beta * g2d, 2.0 * (g0 * g1), g2d, 2.0 * (g3 + g1 * g2))
 }
 
-/// The 5th-order series reversion of Kepler's equation, and whether the arc is short
-/// enough for it (`universal::starter`'s test, in the state's units).
+/// The 5th-order series reversion of Kepler's equation in `y = h / r0`, and whether the
+/// arc is short enough for it (`universal::starter`'s test, in the state's units).
 #[inline(always)]
-fn series_guess(r0: f64, eta: f64, zeta: f64, beta: f64, h: f64) -> (f64, bool) {
-    let y = h / r0;
+fn series_guess(r0: f64, eta: f64, zeta: f64, beta: f64, y: f64) -> (f64, bool) {
     let t2 = 0.5 * eta * y / r0;
     let t3 = zeta * (1.0 / 6.0) * (y * y) / r0;
     let t4 = -beta * (y * y) * t2 * (1.0 / 12.0);
@@ -208,7 +258,13 @@ pub fn kepler_flow_times<const L: usize>(
     r: &[Lanes<L>; 3],
     v: &[Lanes<L>; 3],
 ) -> LaneFlow<L> {
-    solve(gm, h, r, v, true).0
+    let (mut flow, roots) = solve(gm, h, r, v, true);
+    for l in 0..L {
+        if matches!(flow.status[l], LaneStatus::Lanes { .. }) {
+            flow.fdot[l] = -gm * roots.g[1][l] / (roots.r0[l] * roots.r[l]);
+        }
+    }
+    flow
 }
 
 /// What the lane iteration leaves for the increments: the root and the orbit's constants.
@@ -220,10 +276,14 @@ struct Roots<const L: usize> {
     zeta: Lanes<L>,
     g: [Lanes<L>; 4],
     r_end: Lanes<L>,
+    /// The radius the coefficients take: `r_end`, or the accurate one towards a pericentre.
+    r: Lanes<L>,
     /// The time the root solves for: the given one less the whole periods removed.
     h: Lanes<L>,
 }
 
+/// The lane iteration and the coefficients but `fdot` of lanes it solved (zero there;
+/// the scalar solver's lanes have theirs): each caller forms it as it needs it.
 #[inline(always)]
 fn solve<const L: usize>(
     gm: f64,
@@ -241,24 +301,41 @@ fn solve<const L: usize>(
     // A bound lane's time modulo its period: the lane form covers half a period. The
     // scalar solver, should a lane need it, takes the time as given.
     let h_given = h;
-    let (h_reduced, periods) = reduce_bound_times(gm, h, &beta);
+    let sqrt_abs_beta: Lanes<L> = lanes(|l| beta[l].abs().sqrt());
+    // Mean motion (its hyperbolic analogue when beta < 0), |beta|^(3/2) / gm, times |h|:
+    // only compared with bounds, so a reciprocal of gm does instead of a division per lane.
+    let inv_gm = 1.0 / gm;
+    let travel_over = |h: &Lanes<L>| -> Lanes<L> {
+        lanes(|l| beta[l].abs() * sqrt_abs_beta[l] * inv_gm * h[l].abs())
+    };
+    let travel_given = travel_over(h);
+    // travel = 2π |h| / P on an ellipse: below 0.99 π (a rounding margin) no lane has a
+    // whole period to remove, and the block skips the period's square root and divisions.
+    let (h_reduced, periods, travel) = if travel_given.iter().any(|&t| t > 0.99 * PI) {
+        let (h_reduced, periods) = reduce_bound_times(gm, h, &beta);
+        let travel = travel_over(&h_reduced);
+        (h_reduced, periods, travel)
+    } else {
+        (*h, [0.0; L], travel_given)
+    };
     let h = &h_reduced;
-    // Mean motion (its hyperbolic analogue when beta < 0): |beta|^(3/2) / gm.
-    let travel: Lanes<L> = lanes(|l| beta[l].abs() * beta[l].abs().sqrt() / gm * h[l].abs());
+    let y: Lanes<L> = lanes(|l| h[l] / r0[l]);
 
     // Lanes the lane form covers: finite, in the scale window, about half a period at most
     // (then |E - E0| <= 1.01 pi + 2e, and |beta| s² <= Z_MAX).
     let mut active = [false; L];
     for l in 0..L {
-        let vscale = vv[l] * r0[l] / gm;
+        // v² r0 / gm and h / (r0 / sqrt(gm / r0)) (squared: h y gm / r0²) in the window,
+        // without a division or a square root; an underflow only makes a lane inactive.
+        let vr = vv[l] * r0[l];
         // `&`, not `&&`: every test is evaluated, so the loop runs on whole vectors.
         active[l] = (r0[l] >= SCALE_MIN)
             & (r0[l] <= SCALE_MAX)
-            & (vscale <= SCALE_MAX)
-            & ((vscale >= SCALE_MIN) | (vv[l] == 0.0))
+            & (vr <= SCALE_MAX * gm)
+            & ((vr >= SCALE_MIN * gm) | (vv[l] == 0.0))
             & (gm >= SCALE_MIN)
             & (gm <= SCALE_MAX)
-            & (h[l].abs() >= SCALE_MIN * r0[l] / (gm / r0[l]).sqrt())
+            & (h[l] * y[l] * (gm * (SCALE_MAX * SCALE_MAX)) >= r0[l] * r0[l])
             & (h[l].abs() <= SCALE_MAX)
             & eta[l].is_finite()
             & ((beta[l] <= 0.0) | (travel[l] <= 1.01 * PI));
@@ -273,12 +350,12 @@ fn solve<const L: usize>(
     let mut s = [0.0; L];
     let mut long = [false; L];
     for l in 0..L {
-        let (series, short) = series_guess(r0[l], eta[l], zeta[l], beta[l], h[l]);
+        let (series, short) = series_guess(r0[l], eta[l], zeta[l], beta[l], y[l]);
         s[l] = series;
-        // e² = (e cos E0)² + (e sin E0)² = (1 - r0 beta/gm)² + beta (eta/gm)²
-        let e_cos = 1.0 - r0[l] * beta[l] / gm;
-        let e2 = e_cos * e_cos + beta[l] * (eta[l] / gm) * (eta[l] / gm);
-        let series_will_do = beta[l] > 0.0 && travel[l] <= SERIES_TRAVEL && e2 < SERIES_E2;
+        // e² gm² = (gm e cos E0)² + (gm e sin E0)² = zeta² + beta eta²
+        let e2_gm2 = zeta[l] * zeta[l] + beta[l] * (eta[l] * eta[l]);
+        let series_will_do =
+            beta[l] > 0.0 && travel[l] <= SERIES_TRAVEL && e2_gm2 < SERIES_E2 * (gm * gm);
         long[l] = active[l] && !short && !series_will_do;
     }
     if long.iter().any(|&c| c) {
@@ -293,7 +370,7 @@ fn solve<const L: usize>(
     let mut lo = [0.0; L];
     let mut hi = [0.0; L];
     for l in 0..L {
-        let reach_bound = (Z_MAX / beta[l].abs()).sqrt();
+        let reach_bound = Z_MAX.sqrt() / sqrt_abs_beta[l];
         let reach = if beta[l] != 0.0 {
             reach_bound
         } else {
@@ -334,14 +411,14 @@ fn solve<const L: usize>(
             // Laguerre–Conway (n = 5), F' = r > 0.
             let disc = (16.0 * fp * fp - 20.0 * f * fpp).abs().sqrt();
             ds[l] = -5.0 * f / (fp + disc);
-            // The error this step leaves: K ds³, K = (3/32)(F''/F')² + |F'''|/(6 F').
-            let ifp = 1.0 / fp;
+            // The error this step leaves: K ds³, K = (3/32)(F''/F')² + |F'''|/(6 F'),
+            // compared times F'² (no division).
             let fppp = gm - beta[l] * fp;
-            let kk = 0.09375 * (fpp * ifp) * (fpp * ifp) + fppp.abs() * ifp * (1.0 / 6.0);
+            let kk_fp2 = 0.09375 * (fpp * fpp) + fppp.abs() * fp * (1.0 / 6.0);
             let ads = ds[l].abs();
             converged[l] = (ads <= 1e-3 * s[l].abs())
                 & (ads * ads * beta[l].abs() <= 1e-6)
-                & (4.0 * kk * ads * ads * ads <= 1e-17 * s[l].abs())
+                & (4.0 * kk_fp2 * (ads * ads * ads) <= 1e-17 * s[l].abs() * (fp * fp))
                 & (fp > 0.0);
             f_neg[l] = f < 0.0;
             f_finite[l] = f.is_finite();
@@ -402,7 +479,9 @@ fn solve<const L: usize>(
     for l in 0..L {
         let (g0, g1, g2) = (root_g[0][l], root_g[1][l], root_g[2][l]);
         let rr = rrs[l];
-        out.fdot[l] = -gm * g1 / (r0[l] * rr);
+        // fdot = -gm G1 / (r0 r) is left to the caller: `kepler_drift` forms its own. Here
+        // only whether that quotient is finite (to the rounding at the overflow threshold).
+        let fdot_finite = (gm * g1).abs() <= f64::MAX * (r0[l] * rr);
         out.gdot_minus_1[l] = -gm * g2 / rr;
         if pericentre {
             // A drift of at most half a period passes at most one pericentre, where r·v
@@ -421,16 +500,16 @@ fn solve<const L: usize>(
         }
         let finite = out.f_minus_1[l].is_finite()
             & out.g[l].is_finite()
-            & out.fdot[l].is_finite()
+            & fdot_finite
             & out.gdot_minus_1[l].is_finite();
         // A hyperbolic arc that starts inbound with |H0| > 0.35 (tanh |H0| = |e sinh H0| /
         // e cosh H0 > 1/3) and reaches |beta| s² > 2.5: there eta G2 and zeta G3 grow like
         // e^(2|H0|) and cancel in Kepler's equation and in g (measured: 162 eps |r| at a
         // conditioning of 2); the scalar solver's hyperbolic-anomaly form has no such sum.
-        let e_sinh_h0 = eta[l] * beta[l].abs().sqrt() / gm;
+        // Compared times gm: gm e sinh H0 = eta sqrt(-beta), gm e cosh H0 = zeta.
         let far_inbound = (beta[l] < 0.0)
             & (h[l] * eta[l] < 0.0)
-            & (3.0 * e_sinh_h0.abs() > zeta[l] / gm)
+            & (3.0 * (eta[l] * sqrt_abs_beta[l]).abs() > zeta[l])
             & (beta[l] * (root_s[l] * root_s[l]) < -Z_SERIES);
         solved[l] = active[l] & done[l] & (rr > 0.0) & finite & !far_inbound;
     }
@@ -452,6 +531,7 @@ fn solve<const L: usize>(
         zeta,
         g: root_g,
         r_end: r_ends,
+        r: rrs,
         h: *h,
     };
     (out, roots)
@@ -488,12 +568,29 @@ pub struct LaneIncrements<const L: usize> {
 ///   the cancellation in `f r0 + g v0`, in `g` and in the root costs nothing. Scalar, and
 ///   only for such lanes.
 ///
+/// The flow returned carries `fdot` only for the scalar solver's lanes (the increments
+/// carry every lane's).
+///
 /// `pericentre`: whether to find the pericentre each lane passes (`pericentre_r2`, the
 /// integrators' collision check; else it stays infinite but for lanes the scalar solver
 /// took): `propagate_kepler` has no use for it, and it costs a square root and two
 /// divisions per lane.
 #[inline(always)]
 pub fn kepler_drift<const L: usize>(
+    gm: f64,
+    h: &Lanes<L>,
+    r: &[Lanes<L>; 3],
+    v: &[Lanes<L>; 3],
+    cr: &[Lanes<L>; 3],
+    cv: &[Lanes<L>; 3],
+    pericentre: bool,
+) -> (LaneFlow<L>, LaneIncrements<L>) {
+    kepler_drift_with::<SplitProduct, L>(gm, h, r, v, cr, cv, pericentre)
+}
+
+/// [`kepler_drift`] with the exact products of `P` (the same bits whichever).
+#[inline(always)]
+pub fn kepler_drift_with<P: ExactProduct, const L: usize>(
     gm: f64,
     h: &Lanes<L>,
     r: &[Lanes<L>; 3],
@@ -531,13 +628,13 @@ pub fn kepler_drift<const L: usize>(
         let inv_r0_r = 1.0 / (r0 * r_end);
         // |r0| of the compensated state: r0² = Σ (x + c)² to first order in c. `sum` is
         // the double sum whose square root is the solver's r0, so `sum - r0²` is exact.
-        let (p0, e0) = two_prod(r[0][l], r[0][l]);
-        let (p1, e1) = two_prod(r[1][l], r[1][l]);
-        let (p2, e2) = two_prod(r[2][l], r[2][l]);
+        let (p0, e0) = P::two_prod(r[0][l], r[0][l]);
+        let (p1, e1) = P::two_prod(r[1][l], r[1][l]);
+        let (p2, e2) = P::two_prod(r[2][l], r[2][l]);
         let (s01, t01) = two_sum(p0, p1);
         let (sum, t) = two_sum(s01, p2);
         let rc = 2.0 * (r[0][l] * cr[0][l] + r[1][l] * cr[1][l] + r[2][l] * cr[2][l]);
-        let (q, qe) = two_prod(r0, r0);
+        let (q, qe) = P::two_prod(r0, r0);
         let excess = ((sum - q) - qe) + ((t01 + t) + ((e0 + e1) + e2) + rc);
         let r0d = Dd::sum(r0, excess * (0.5 * (r_end * inv_r0_r)));
         let (s, beta, eta, zeta) = (roots.s[l], roots.beta[l], roots.eta[l], roots.zeta[l]);
@@ -548,13 +645,13 @@ pub fn kepler_drift<const L: usize>(
             hi: if small { identity.hi } else { g1 },
             lo: if small { identity.lo } else { 0.0 },
         };
-        let gd = r0d.mul(g1d).add_f(eta * g2);
+        let gd = dd_mul::<P>(r0d, g1d).add_f(eta * g2);
         let rd = r0d.add_f(eta * g1 + zeta * g2);
         // fdot = -gm G1 / (r0 r): the rounded quotient, then the residual's share.
-        let num = g1d.mul_f(-gm);
-        let den = r0d.mul(rd);
+        let num = dd_mul_f::<P>(g1d, -gm);
+        let den = dd_mul::<P>(r0d, rd);
         let quotient = num.hi * inv_r0_r;
-        let (p, pe) = two_prod(quotient, den.hi);
+        let (p, pe) = P::two_prod(quotient, den.hi);
         let residual = ((num.hi - p) - pe) + (num.lo - quotient * den.lo);
         let fdot = Dd::sum(quotient, residual * inv_r0_r);
         // Scalar-solver lanes: its coefficients, in double.
@@ -570,8 +667,8 @@ pub fn kepler_drift<const L: usize>(
         };
         for i in 0..3 {
             let (x, cx, u, cu) = (r[i][l], cr[i][l], v[i][l], cv[i][l]);
-            let dr = Dd::prod(gd.hi, u).add_f(gd.lo * u + gd.hi * cu + fm1 * (x + cx));
-            let dv = Dd::prod(fdot.hi, x).add_f(fdot.lo * x + fdot.hi * cx + gdm1 * (u + cu));
+            let dr = dd_prod::<P>(gd.hi, u).add_f(gd.lo * u + gd.hi * cu + fm1 * (x + cx));
+            let dv = dd_prod::<P>(fdot.hi, x).add_f(fdot.lo * x + fdot.hi * cx + gdm1 * (u + cu));
             inc.hi[i][l] = dr.hi;
             inc.lo[i][l] = dr.lo;
             inc.hi[3 + i][l] = dv.hi;

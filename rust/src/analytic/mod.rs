@@ -4,11 +4,13 @@ pub mod dd;
 pub mod lanes;
 pub mod universal;
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 use crate::engine::{simd_level, SimdLevel};
 use crate::lanes::{add_pair_rounded, Lanes};
-use lanes::{kepler_drift, LaneStatus};
+use lanes::{kepler_drift_with, ExactProduct, FusedProduct, LaneStatus, SplitProduct};
 
 /// (state, time) pairs solved side by side: one block of the lane solver. Measured at
 /// P/10 (ns per pair, one thread, AVX-512 / AVX2): 4 lanes 97 / 81, 8 lanes 67 / 64,
@@ -31,7 +33,8 @@ pub enum Propagated {
     Infinite { index: usize },
 }
 
-/// Propagates `n` states `(n, 6)` to each of `k` times, writing `(n, k, 6)` into `out`.
+/// Propagates `n` states `(n, 6)` to each of `k` times, writing `(n, k, 6)` into `out`:
+/// every value of it when `Done`, so it need not be initialised.
 ///
 /// NaN in, NaN out: a state holding a NaN gets NaN rows and is not a failure. Infinite
 /// values are refused before any work. Otherwise each (state, time) pair is one lane of
@@ -43,7 +46,7 @@ pub fn propagate_batch(
     gm: f64,
     y0: &[f64],
     t: &[f64],
-    out: &mut [f64],
+    out: &mut [MaybeUninit<f64>],
     threads: Option<usize>,
 ) -> Propagated {
     if let Some(index) = first_infinite(y0) {
@@ -55,7 +58,7 @@ pub fn propagate_batch(
         return Propagated::Done { failed: 0 };
     }
     let level = simd_level();
-    let solve = |(b, rows): (usize, &mut [f64])| -> Vec<usize> {
+    let solve = |(b, rows): (usize, &mut [MaybeUninit<f64>])| -> Vec<usize> {
         solve_block(level, gm, y0, t, b * BLOCK, rows)
     };
     let parallel =
@@ -107,29 +110,46 @@ fn solve_block(
     y: &[f64],
     t: &[f64],
     first: usize,
-    rows: &mut [f64],
+    rows: &mut [MaybeUninit<f64>],
 ) -> Vec<usize> {
+    // The increments' exact products by fused multiply-adds where the CPU has them: the
+    // same bits as Dekker's split, in 2 operations instead of 17 (14 products a lane).
     #[cfg(target_arch = "x86_64")]
     match level {
         // SAFETY: the CPU was checked for the instructions each variant enables.
         SimdLevel::Avx512 => return unsafe { solve_block_avx512(gm, y, t, first, rows) },
+        SimdLevel::Avx2 if std::arch::is_x86_feature_detected!("fma") => {
+            return unsafe { solve_block_avx2_fma(gm, y, t, first, rows) }
+        }
         SimdLevel::Avx2 => return unsafe { solve_block_avx2(gm, y, t, first, rows) },
         SimdLevel::Baseline => {}
     }
     let _ = level;
-    solve_block_generic(gm, y, t, first, rows)
+    solve_block_generic::<SplitProduct>(gm, y, t, first, rows)
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,fma")]
 unsafe fn solve_block_avx512(
     gm: f64,
     y: &[f64],
     t: &[f64],
     first: usize,
-    rows: &mut [f64],
+    rows: &mut [MaybeUninit<f64>],
 ) -> Vec<usize> {
-    solve_block_generic(gm, y, t, first, rows)
+    solve_block_generic::<FusedProduct>(gm, y, t, first, rows)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn solve_block_avx2_fma(
+    gm: f64,
+    y: &[f64],
+    t: &[f64],
+    first: usize,
+    rows: &mut [MaybeUninit<f64>],
+) -> Vec<usize> {
+    solve_block_generic::<FusedProduct>(gm, y, t, first, rows)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -139,20 +159,20 @@ unsafe fn solve_block_avx2(
     y: &[f64],
     t: &[f64],
     first: usize,
-    rows: &mut [f64],
+    rows: &mut [MaybeUninit<f64>],
 ) -> Vec<usize> {
-    solve_block_generic(gm, y, t, first, rows)
+    solve_block_generic::<SplitProduct>(gm, y, t, first, rows)
 }
 
 /// The pairs `first..first + rows.len() / 6` (pair `p` is state `p / k` at time `p % k`)
 /// into `rows`; returns the states that failed (ascending, possibly repeated).
 #[inline(always)]
-fn solve_block_generic(
+fn solve_block_generic<P: ExactProduct>(
     gm: f64,
     y: &[f64],
     t: &[f64],
     first: usize,
-    rows: &mut [f64],
+    rows: &mut [MaybeUninit<f64>],
 ) -> Vec<usize> {
     let k = t.len();
     let n = rows.len() / 6;
@@ -186,22 +206,25 @@ fn solve_block_generic(
     }
     let zero = [[0.0; BLOCK]; 3];
     // No pericentre test: propagation has no collision to check.
-    let (flow, inc) = kepler_drift(gm, &h, &r, &v, &zero, &zero, false);
+    let (flow, inc) = kepler_drift_with::<P, BLOCK>(gm, &h, &r, &v, &zero, &zero, false);
     let mut failed = Vec::new();
     for l in 0..n {
-        let out = &mut rows[6 * l..6 * l + 6];
-        if nan_state[l] {
-            out.fill(f64::NAN);
-            continue;
-        }
         // The sums of a plain drift step of the integrators.
+        let mut row = [f64::NAN; 6];
         for i in 0..3 {
-            out[i] = add_pair_rounded(r[i][l], inc.hi[i][l], inc.lo[i][l]);
-            out[3 + i] = add_pair_rounded(v[i][l], inc.hi[3 + i][l], inc.lo[3 + i][l]);
+            row[i] = add_pair_rounded(r[i][l], inc.hi[i][l], inc.lo[i][l]);
+            row[3 + i] = add_pair_rounded(v[i][l], inc.hi[3 + i][l], inc.lo[3 + i][l]);
         }
-        if matches!(flow.status[l], LaneStatus::Failed(_)) || !out.iter().all(|x| x.is_finite()) {
-            out.fill(f64::NAN);
+        if nan_state[l] {
+            row = [f64::NAN; 6];
+        } else if matches!(flow.status[l], LaneStatus::Failed(_))
+            || !row.iter().all(|x| x.is_finite())
+        {
+            row = [f64::NAN; 6];
             failed.push(pair_state[l]);
+        }
+        for (out, x) in rows[6 * l..6 * l + 6].iter_mut().zip(row) {
+            out.write(x);
         }
     }
     failed

@@ -308,15 +308,21 @@ fn propagate_kepler<'py>(
         contiguous(y0.as_slice(), "y0")?,
         contiguous(t.as_slice(), "t")?,
     );
-    let mut out = zeroed(
-        n.checked_mul(k).and_then(|nk| nk.checked_mul(6)),
-        "propagate_kepler",
-    )?;
-    match py.detach(|| crate::analytic::propagate_batch(gm, ys, ts, &mut out, None)) {
-        Propagated::Done { failed } => Ok((
-            Some(PyArray1::from_vec(py, out).reshape([n, k, 6])?),
-            failed,
-        )),
+    let len = n
+        .checked_mul(k)
+        .and_then(|nk| nk.checked_mul(6))
+        .ok_or_else(|| PyMemoryError::new_err("propagate_kepler: the output is too large"))?;
+    // Not zeroed: the core writes every value (zeroing it first took a memset per call).
+    let mut out: Vec<f64> = try_with_capacity(len, "propagate_kepler").map_err(to_py_err)?;
+    let found = py.detach(|| {
+        crate::analytic::propagate_batch(gm, ys, ts, &mut out.spare_capacity_mut()[..len], None)
+    });
+    match found {
+        Propagated::Done { failed } => {
+            // SAFETY: `Done` means every one of the `len` values was written.
+            unsafe { out.set_len(len) };
+            Ok((Some(PyArray1::from_vec(py, out).reshape([n, k, 6])?), failed))
+        }
         Propagated::Infinite { index } => Ok((None, index)),
     }
 }
