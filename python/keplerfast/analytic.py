@@ -8,6 +8,7 @@ still be finite, and an infinite value is refused."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -165,7 +166,8 @@ def propagate_kepler(gm: float, y0: ArrayLike, t: ArrayLike) -> FloatArray:
         _plan.default_memory_limit(), _plan.DEFAULT_LIMIT, "propagate fewer states or times per call"
     )
     tt = np.ascontiguousarray(times, dtype=np.float64).reshape(-1)
-    if not np.isfinite(tt).all():
+    # One time (the common call) is tested without a ufunc's fixed cost.
+    if not (math.isfinite(tt[0]) if tt.size == 1 else np.isfinite(tt).all()):
         raise ValueError("t: every time must be finite")
     # No pass over the states here: the core writes NaN rows for states holding a NaN
     # and finds an infinite value before any work. Copied only when not float64 C order.

@@ -585,12 +585,19 @@ pub fn kepler_drift<const L: usize>(
     cv: &[Lanes<L>; 3],
     pericentre: bool,
 ) -> (LaneFlow<L>, LaneIncrements<L>) {
-    kepler_drift_with::<SplitProduct, L>(gm, h, r, v, cr, cv, pericentre)
+    let mut inc = LaneIncrements {
+        hi: [[0.0; L]; 6],
+        lo: [[0.0; L]; 6],
+    };
+    let flow = kepler_drift_into::<SplitProduct, L>(gm, h, r, v, cr, cv, pericentre, &mut inc);
+    (flow, inc)
 }
 
-/// [`kepler_drift`] with the exact products of `P` (the same bits whichever).
+/// [`kepler_drift`] with the exact products of `P` (the same bits whichever), writing
+/// every value of `inc` (a caller's buffer, reused: neither zeroed nor copied per call).
 #[inline(always)]
-pub fn kepler_drift_with<P: ExactProduct, const L: usize>(
+#[allow(clippy::too_many_arguments)]
+pub fn kepler_drift_into<P: ExactProduct, const L: usize>(
     gm: f64,
     h: &Lanes<L>,
     r: &[Lanes<L>; 3],
@@ -598,12 +605,9 @@ pub fn kepler_drift_with<P: ExactProduct, const L: usize>(
     cr: &[Lanes<L>; 3],
     cv: &[Lanes<L>; 3],
     pericentre: bool,
-) -> (LaneFlow<L>, LaneIncrements<L>) {
+    inc: &mut LaneIncrements<L>,
+) -> LaneFlow<L> {
     let (flow, roots) = solve(gm, h, r, v, pericentre);
-    let mut inc = LaneIncrements {
-        hi: [[0.0; L]; 6],
-        lo: [[0.0; L]; 6],
-    };
     let lanes_form: [bool; L] =
         std::array::from_fn(|l| matches!(flow.status[l], LaneStatus::Lanes { .. }));
     let wide: [bool; L] = std::array::from_fn(|l| {
@@ -678,11 +682,11 @@ pub fn kepler_drift_with<P: ExactProduct, const L: usize>(
     if wide.iter().any(|&w| w) {
         for l in 0..L {
             if wide[l] {
-                dd_increments(gm, roots.h[l], roots.s[l], r, v, cr, cv, l, &mut inc);
+                dd_increments(gm, roots.h[l], roots.s[l], r, v, cr, cv, l, inc);
             }
         }
     }
-    (flow, inc)
+    flow
 }
 
 /// The Stumpff functions `c2`, `c3` at `z` (`|z| <= 2.5`) in double-double: nested as

@@ -10,7 +10,9 @@ use rayon::prelude::*;
 
 use crate::engine::{simd_level, SimdLevel};
 use crate::lanes::{add_pair_rounded, Lanes};
-use lanes::{kepler_drift_with, ExactProduct, FusedProduct, LaneStatus, SplitProduct};
+use lanes::{
+    kepler_drift_into, ExactProduct, FusedProduct, LaneIncrements, LaneStatus, SplitProduct,
+};
 
 /// (state, time) pairs solved side by side: one block of the lane solver. Measured at
 /// P/10 (ns per pair, one thread, AVX-512 / AVX2): 4 lanes 97 / 81, 8 lanes 67 / 64,
@@ -58,8 +60,13 @@ pub fn propagate_batch(
         return Propagated::Done { failed: 0 };
     }
     let level = simd_level();
-    let solve = |(b, rows): (usize, &mut [MaybeUninit<f64>])| -> Vec<usize> {
-        solve_block(level, gm, y0, t, b * BLOCK, rows)
+    // One buffer of increments per thread, written whole by every block.
+    let buffer = || LaneIncrements {
+        hi: [[0.0; BLOCK]; 6],
+        lo: [[0.0; BLOCK]; 6],
+    };
+    let solve = |inc: &mut LaneIncrements<BLOCK>, (b, rows): (usize, &mut [MaybeUninit<f64>])| {
+        solve_block(level, gm, y0, t, b * BLOCK, rows, inc)
     };
     let parallel =
         pairs >= PARALLEL_PAIRS && threads.unwrap_or_else(crate::engine::pool::default_threads) > 1;
@@ -73,14 +80,17 @@ pub fn propagate_batch(
         Some(pool) => pool.install(|| {
             out.par_chunks_mut(6 * BLOCK)
                 .enumerate()
-                .flat_map_iter(solve)
+                .map_init(buffer, solve)
+                .flat_map_iter(|failed| failed)
                 .collect()
         }),
-        None => out
-            .chunks_mut(6 * BLOCK)
-            .enumerate()
-            .flat_map(solve)
-            .collect(),
+        None => {
+            let mut inc = buffer();
+            out.chunks_mut(6 * BLOCK)
+                .enumerate()
+                .flat_map(|block| solve(&mut inc, block))
+                .collect()
+        }
     };
     // A state may fail at several of its times: count it once.
     failed_states.dedup();
@@ -111,21 +121,22 @@ fn solve_block(
     t: &[f64],
     first: usize,
     rows: &mut [MaybeUninit<f64>],
+    inc: &mut LaneIncrements<BLOCK>,
 ) -> Vec<usize> {
     // The increments' exact products by fused multiply-adds where the CPU has them: the
     // same bits as Dekker's split, in 2 operations instead of 17 (14 products a lane).
     #[cfg(target_arch = "x86_64")]
     match level {
         // SAFETY: the CPU was checked for the instructions each variant enables.
-        SimdLevel::Avx512 => return unsafe { solve_block_avx512(gm, y, t, first, rows) },
+        SimdLevel::Avx512 => return unsafe { solve_block_avx512(gm, y, t, first, rows, inc) },
         SimdLevel::Avx2 if std::arch::is_x86_feature_detected!("fma") => {
-            return unsafe { solve_block_avx2_fma(gm, y, t, first, rows) }
+            return unsafe { solve_block_avx2_fma(gm, y, t, first, rows, inc) }
         }
-        SimdLevel::Avx2 => return unsafe { solve_block_avx2(gm, y, t, first, rows) },
+        SimdLevel::Avx2 => return unsafe { solve_block_avx2(gm, y, t, first, rows, inc) },
         SimdLevel::Baseline => {}
     }
     let _ = level;
-    solve_block_generic::<SplitProduct>(gm, y, t, first, rows)
+    solve_block_generic::<SplitProduct>(gm, y, t, first, rows, inc)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -136,8 +147,9 @@ unsafe fn solve_block_avx512(
     t: &[f64],
     first: usize,
     rows: &mut [MaybeUninit<f64>],
+    inc: &mut LaneIncrements<BLOCK>,
 ) -> Vec<usize> {
-    solve_block_generic::<FusedProduct>(gm, y, t, first, rows)
+    solve_block_generic::<FusedProduct>(gm, y, t, first, rows, inc)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -148,8 +160,9 @@ unsafe fn solve_block_avx2_fma(
     t: &[f64],
     first: usize,
     rows: &mut [MaybeUninit<f64>],
+    inc: &mut LaneIncrements<BLOCK>,
 ) -> Vec<usize> {
-    solve_block_generic::<FusedProduct>(gm, y, t, first, rows)
+    solve_block_generic::<FusedProduct>(gm, y, t, first, rows, inc)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -160,8 +173,9 @@ unsafe fn solve_block_avx2(
     t: &[f64],
     first: usize,
     rows: &mut [MaybeUninit<f64>],
+    inc: &mut LaneIncrements<BLOCK>,
 ) -> Vec<usize> {
-    solve_block_generic::<SplitProduct>(gm, y, t, first, rows)
+    solve_block_generic::<SplitProduct>(gm, y, t, first, rows, inc)
 }
 
 /// The pairs `first..first + rows.len() / 6` (pair `p` is state `p / k` at time `p % k`)
@@ -173,6 +187,7 @@ fn solve_block_generic<P: ExactProduct>(
     t: &[f64],
     first: usize,
     rows: &mut [MaybeUninit<f64>],
+    inc: &mut LaneIncrements<BLOCK>,
 ) -> Vec<usize> {
     let k = t.len();
     let n = rows.len() / 6;
@@ -206,15 +221,18 @@ fn solve_block_generic<P: ExactProduct>(
     }
     let zero = [[0.0; BLOCK]; 3];
     // No pericentre test: propagation has no collision to check.
-    let (flow, inc) = kepler_drift_with::<P, BLOCK>(gm, &h, &r, &v, &zero, &zero, false);
+    let flow = kepler_drift_into::<P, BLOCK>(gm, &h, &r, &v, &zero, &zero, false, inc);
+    // The sums of a plain drift step of the integrators, lane by lane on whole vectors.
+    let mut sums = [[0.0; BLOCK]; 6];
+    for (k, sum) in sums.iter_mut().enumerate() {
+        let x = if k < 3 { &r[k] } else { &v[k - 3] };
+        for l in 0..BLOCK {
+            sum[l] = add_pair_rounded(x[l], inc.hi[k][l], inc.lo[k][l]);
+        }
+    }
     let mut failed = Vec::new();
     for l in 0..n {
-        // The sums of a plain drift step of the integrators.
-        let mut row = [f64::NAN; 6];
-        for i in 0..3 {
-            row[i] = add_pair_rounded(r[i][l], inc.hi[i][l], inc.lo[i][l]);
-            row[3 + i] = add_pair_rounded(v[i][l], inc.hi[3 + i][l], inc.lo[3 + i][l]);
-        }
+        let mut row: [f64; 6] = std::array::from_fn(|k| sums[k][l]);
         if nan_state[l] {
             row = [f64::NAN; 6];
         } else if matches!(flow.status[l], LaneStatus::Failed(_))
