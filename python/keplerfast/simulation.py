@@ -29,6 +29,10 @@ FloatArray = NDArray[np.float64]
 _MIN_CHUNK_WORK = 1 << 22
 _CALL_SECONDS = 0.25
 
+#: The status codes `_run` reads (indices into `_core.STATUS_NAMES`).
+_OK_CODE = _core.STATUS_NAMES.index("ok")
+_EVENT_CODE = _core.STATUS_NAMES.index("event")
+
 
 class Simulation:
     """A batch of states `(..., dim)` under integration by one method at a fixed step.
@@ -110,8 +114,11 @@ class Simulation:
 
     def _statuses(self) -> tuple[Any, Any]:
         """(status, stop_step) from one call into the engine, shaped as the batch."""
-        codes, stops = self._engine.statuses()
-        names = np.array(_core.STATUS_NAMES)[codes]
+        return self._shaped_statuses(*self._engine.statuses())
+
+    def _shaped_statuses(self, codes: NDArray[np.uint8], stops: NDArray[np.uint64]) -> tuple[Any, Any]:
+        """(status, stop_step) of the engine's status codes and stop steps, shaped as the batch."""
+        names = self._engine.status_names(codes)
         steps = stops.astype(np.int64)
         if self.batch_shape == ():
             return str(names[0]), int(steps[0])
@@ -325,7 +332,7 @@ def integrate(
     try:
         out = np.empty((sim.n, plan.schedule.rows, s.engine_dim))
         if isinstance(plan.schedule, SaveSchedule):
-            out[:, 0] = sim._engine.states()
+            sim._engine.write_states(out, 0)
         if writer is not None:
             # At once, so a bad path fails before any work and an early crash is resumable.
             writer.write(sim, out)
@@ -357,12 +364,13 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
             bar(None)
     done = sim.steps_done
     dim = sim.system.dim
-    current = sim._engine.states()
-    final = current[:, :dim].reshape(sim.batch_shape + (dim,))
-    status, stop_step = sim._statuses()
-    stopped = np.asarray(stop_step).reshape(-1) < done
+    codes, stops = sim._engine.statuses()
+    status, stop_step = sim._shaped_statuses(codes, stops)
+    stopped = stops < done
     found = sim.events
     if timed:
+        current = sim._engine.states()
+        final = np.ascontiguousarray(current[:, :dim])
         t = plan.schedule.times
         rows_of = out
         if interrupted:
@@ -372,21 +380,26 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
         times: FloatArray = t
     else:
         k = plan.schedule.every
-        if k is None:
-            out[:, 1] = current
-        elif done % k:
-            out[:, done // k + 1] = current
         step_index = plan.schedule.step_numbers(done)
         out = out[:, : len(step_index)]
+        if k is None or done % k:
+            # The last row is the current state: written there by the engine, and the
+            # final states copied from it before a stopped orbit's row is blanked.
+            sim._engine.write_states(out, len(step_index) - 1)
+            current = out[:, -1]
+            final = current[:, :dim].copy()
+        else:
+            current = sim._engine.states()
+            final = np.ascontiguousarray(current[:, :dim])
         if done > 0:
             # The last row came from `state`; an orbit that stopped has no state at that
             # time, except at a terminal event: its last row is the state there.
-            at_event = np.asarray(status).reshape(-1) == "event"
+            at_event = codes == _EVENT_CODE
             out[stopped & ~at_event, -1] = np.nan
             out[at_event, -1] = current[at_event]
         rows = out.reshape(sim.batch_shape + out.shape[1:])
         times = rows[..., dim] if sim.time_transformed else np.multiply(step_index, sim.dt, dtype=np.float64)
-    warn_energy_drift(sim.system, start[:, :dim], current[:, :dim], np.asarray(status).reshape(-1), sim.dt)
+    warn_energy_drift(sim.system, start[:, :dim], final, codes == _OK_CODE, sim.dt)
     monitored = sim.monitored()
     return Trajectory(
         system=sim.system,
@@ -394,7 +407,7 @@ def _run(sim: Simulation, plan: RunPlan, out: FloatArray, checkpoint: RunCheckpo
         dt=sim.dt,
         t=times,
         y=rows[..., :dim],
-        final=final if dim == current.shape[1] else np.ascontiguousarray(final),
+        final=final.reshape(sim.batch_shape + (dim,)),
         status=status,
         steps=done,
         stop_step=stop_step,
@@ -419,29 +432,24 @@ DRIFT_FRACTION = 0.25
 DRIFT_BUDGET_FLOOR = 1e-3
 
 
-def warn_energy_drift(system: System, start: FloatArray, end: FloatArray, status: Any, dt: float) -> None:
-    """RuntimeWarning when orbits that ended "ok" changed their energy by more than
-    `DRIFT_FRACTION` of its scale between `start` and `end` `(n, dim)`.
+def warn_energy_drift(system: System, start: FloatArray, end: FloatArray, ok: NDArray[np.bool_], dt: float) -> None:
+    """RuntimeWarning when orbits that ended "ok" (`ok`, per orbit) changed their energy
+    by more than `DRIFT_FRACTION` of its scale between `start` and `end` `(n, dim)`.
 
     The engine stops a single step that jumps; an energy that wanders over many steps
     too coarse for the orbit (a bound orbit that ends unbound) passes each step's check
     and would otherwise end silently with status "ok". Only systems with a singular
     centre (the Kepler problems) have the budget this needs; a pendulum's energy error
-    is bounded by its swing."""
-    e0, _, b0 = system._invariants(start)
-    e1, _, b1 = system._invariants(end)
-    if not np.isfinite(b0).any():
+    is bounded by its swing. The core reads the states where they are (rows of a run's
+    output), with no copy of the batch."""
+    count, worst, relative = _core.energy_drift(
+        system.name, system._params(), start, end, ok, DRIFT_FRACTION, DRIFT_BUDGET_FLOOR
+    )
+    if count == 0:
         return
-    with np.errstate(invalid="ignore"):
-        relative = np.abs(e1 - e0) / np.maximum(np.abs(e0), DRIFT_BUDGET_FLOOR * np.minimum(b0, b1))
-        drifted = (status == "ok") & (relative > DRIFT_FRACTION)
-    if not drifted.any():
-        return
-    bad = np.flatnonzero(drifted)
-    worst = int(bad[np.argmax(relative[bad])])
     warnings.warn(
-        f"{bad.size} of {drifted.size} orbits ended with an energy far from their initial one "
-        f"(worst: orbit {worst}, |E - E0|/|E0| = {relative[worst]:.3g}): steps of dt = {dt:g} do not "
+        f"{count} of {ok.size} orbits ended with an energy far from their initial one "
+        f"(worst: orbit {worst}, |E - E0|/|E0| = {relative:.3g}): steps of dt = {dt:g} do not "
         "resolve their closest approaches, so their states are not the system's trajectories. "
         "Use a smaller dt, a higher-order method, 'logh' (steps that shrink near the centre) "
         "or the exact Kepler drift ('kepler', 'wh').",

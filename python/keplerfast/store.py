@@ -385,8 +385,8 @@ def run(sim: "Simulation", plan: RunPlan, path: Path, writer: Writer, committed:
     dim = sim.system.dim
     start = sim._engine.states()[:, :dim]
     traj = _run_windows(sim, plan, path, writer, committed, checkpoint)
-    status = np.array(_core.STATUS_NAMES)[sim._engine.statuses()[0]]
-    warn_energy_drift(sim.system, start, sim._engine.states()[:, :dim], status, sim.dt)
+    ok = sim._engine.statuses()[0] == _core.STATUS_NAMES.index("ok")
+    warn_energy_drift(sim.system, start, sim._engine.states()[:, :dim], ok, sim.dt)
     return traj
 
 

@@ -252,13 +252,19 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         Ok(())
     }
 
-    fn states(&self, out: &mut [f64]) {
+    fn states_at(&self, out: &mut [f64], rows_total: usize, row: usize) {
         let dim = S::PUBLIC_DIM;
-        for (bs, o) in self.blocks.iter().zip(out.chunks_mut(L * dim)) {
+        for (bs, slab) in self.blocks.iter().zip(out.chunks_mut(L * rows_total * dim)) {
+            let target = SaveTarget {
+                out: slab,
+                rows_total,
+                row_offset: row,
+                dim,
+            };
             if self.settings.compensated {
-                export_states::<S, Compensated, N, L>(&self.system, &self.stepper, bs, o, dim);
+                export_states::<S, Compensated, N, L>(&self.system, &self.stepper, bs, target);
             } else {
-                export_states::<S, Plain, N, L>(&self.system, &self.stepper, bs, o, dim);
+                export_states::<S, Plain, N, L>(&self.system, &self.stepper, bs, target);
             }
         }
     }

@@ -401,14 +401,14 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
 }
 
 /// The block's public states now, as reported (stopped orbits at their last regular
-/// state).
+/// state), into row `target.row_offset` of each lane's slab.
 pub fn export_states<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     bs: &BlockState<N, L>,
-    out: &mut [f64],
-    dim: usize,
+    target: SaveTarget<'_>,
 ) {
+    let dim = target.dim;
     let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
     let block = reported.as_ref().unwrap_or(&bs.block);
     for lane in 0..bs.lanes {
@@ -425,6 +425,7 @@ pub fn export_states<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                 }
             },
         };
-        sys.to_public(&state, &mut out[lane * dim..(lane + 1) * dim]);
+        let at = (lane * target.rows_total + target.row_offset) * dim;
+        sys.to_public(&state, &mut target.out[at..at + dim]);
     }
 }

@@ -111,7 +111,12 @@ pub trait Engine: Send + Sync {
     /// Advances every orbit as `request` says.
     fn advance(&mut self, request: Advance<'_>) -> Result<(), Error>;
     /// The current public states, `(n, dim)`.
-    fn states(&self, out: &mut [f64]);
+    fn states(&self, out: &mut [f64]) {
+        self.states_at(out, 1, 0);
+    }
+    /// The current public states into row `row` of `out`, laid out `(n, rows_total, dim)`
+    /// as `Advance::out` is: a run's first and last saved rows, with no copy in between.
+    fn states_at(&self, out: &mut [f64], rows_total: usize, row: usize);
     fn statuses(&self) -> Result<Vec<OrbitStatus>, Error>;
     /// Per orbit (max relative energy error, max angular-momentum error), when monitored.
     #[allow(clippy::type_complexity)]

@@ -4,8 +4,8 @@
 //! place (`to_py_err`).
 
 use numpy::{
-    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArrayDyn,
-    PyUntypedArrayMethods,
+    PyArray1, PyArray2, PyArrayMethods, PyFixedUnicode, PyReadonlyArray1, PyReadonlyArray2,
+    PyReadwriteArrayDyn, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
@@ -16,6 +16,7 @@ use crate::engine::events::EventSpec;
 use crate::engine::{self, Advance, Engine};
 use crate::error::{try_with_capacity, Error};
 use crate::registry::{self, SystemSpec};
+use crate::systems::Fault;
 
 /// Parameters as Python passes them, by name; None leaves an optional one out.
 type Params = Vec<(String, Option<f64>)>;
@@ -50,6 +51,36 @@ fn zeroed(len: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
     // SAFETY: allocated by the global allocator with this layout, and len zeros are
     // valid f64 values.
     Ok(unsafe { Vec::from_raw_parts(ptr, len, len) })
+}
+
+/// The longest status name, in characters: the width of the names' NumPy dtype, the one
+/// `np.array(STATUS_NAMES)` has.
+const STATUS_WIDTH: usize = {
+    let names = Fault::STATUS_NAMES;
+    let (mut i, mut width) = (0, 0);
+    while i < names.len() {
+        if names[i].len() > width {
+            width = names[i].len();
+        }
+        i += 1;
+    }
+    width
+};
+
+type StatusName = PyFixedUnicode<STATUS_WIDTH>;
+
+/// Each status code's name as NumPy stores it (the names are ASCII).
+fn status_names() -> Vec<StatusName> {
+    Fault::STATUS_NAMES
+        .iter()
+        .map(|name| {
+            let mut chars = [0; STATUS_WIDTH];
+            for (c, b) in chars.iter_mut().zip(name.bytes()) {
+                *c = u32::from(b);
+            }
+            PyFixedUnicode(chars)
+        })
+        .collect()
 }
 
 fn spec(system: &str, params: Params) -> PyResult<SystemSpec> {
@@ -150,12 +181,30 @@ impl PyEngine {
 
     /// The current states, `(n, dim)`.
     fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let mut v = zeroed(
-            self.inner.len().checked_mul(self.inner.public_dim()),
-            "states",
-        )?;
+        let (n, dim) = (self.inner.len(), self.inner.public_dim());
+        let mut v = zeroed(n.checked_mul(dim), "states")?;
         self.inner.states(&mut v);
-        PyArray1::from_vec(py, v).reshape([self.inner.len(), self.inner.public_dim()])
+        PyArray1::from_vec(py, v).reshape([n, dim])
+    }
+
+    /// The current states into row `row` of `out` `(n, rows, dim)`: a run's first and
+    /// last saved rows, written in place.
+    fn write_states(&self, mut out: PyReadwriteArrayDyn<'_, f64>, row: usize) -> PyResult<()> {
+        let shape = out.shape().to_vec();
+        if shape.len() != 3
+            || shape[0] != self.inner.len()
+            || shape[2] != self.inner.public_dim()
+            || row >= shape[1]
+        {
+            return Err(PyValueError::new_err(
+                "out: expected shape (n, rows, dim) with more than `row` rows",
+            ));
+        }
+        let buf = out
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
+        self.inner.states_at(buf, shape[1], row);
+        Ok(())
     }
 
     /// Per orbit: a status code (an index into `STATUS_NAMES`; 0 is "ok") and the steps
@@ -175,6 +224,27 @@ impl PyEngine {
         }
         Ok((PyArray1::from_vec(py, codes), PyArray1::from_vec(py, steps)))
     }
+
+    /// Per orbit, the name of its status code (`STATUS_NAMES[code]`), as the NumPy str
+    /// array `np.array(STATUS_NAMES)[codes]` is, written here: gathering 44-byte strings
+    /// in NumPy cost 20 ns per orbit.
+    fn status_names<'py>(
+        &self,
+        py: Python<'py>,
+        codes: PyReadonlyArray1<'py, u8>,
+    ) -> PyResult<Bound<'py, PyArray1<StatusName>>> {
+        let table = status_names();
+        let codes = codes.as_array();
+        let mut names = try_with_capacity(codes.len(), "statuses").map_err(to_py_err)?;
+        for &c in codes {
+            let name = table.get(usize::from(c)).ok_or_else(|| {
+                PyValueError::new_err(format!("codes: {c} is no status code"))
+            })?;
+            names.push(*name);
+        }
+        Ok(PyArray1::from_vec(py, names))
+    }
+
     /// Per orbit running maxima `(energy, angular momentum)`, or None when unmonitored.
     fn monitor<'py>(
         &self,
@@ -285,6 +355,72 @@ fn invariants<'py>(
         PyArray1::from_vec(py, h).reshape([n, 3])?,
         PyArray1::from_vec(py, budget),
     ))
+}
+
+/// The orbits, among those `ok`, whose energy changed between the states `start` and
+/// `end` `(n, dim)` (any strides: rows of a run's output) by more than `fraction` of its
+/// scale, |E0| but at least `floor` times the smaller energy budget of the two states:
+/// how many, and the first of the worst with its relative change ((0, 0, 0.0) when
+/// none). A system without an energy budget (no singular centre) has none. In rows of
+/// `CHUNK` states at a time, through the engine's own invariants, so that no array of
+/// the batch's size is made.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn energy_drift(
+    py: Python<'_>,
+    system: &str,
+    params: Params,
+    start: PyReadonlyArray2<'_, f64>,
+    end: PyReadonlyArray2<'_, f64>,
+    ok: PyReadonlyArray1<'_, bool>,
+    fraction: f64,
+    floor: f64,
+) -> PyResult<(usize, usize, f64)> {
+    const CHUNK: usize = 64;
+    let spec = spec(system, params)?;
+    let dim = spec.public_dim();
+    let (start, end, ok) = (start.as_array(), end.as_array(), ok.as_array());
+    let n = ok.len();
+    if start.shape() != [n, dim] || end.shape() != [n, dim] {
+        return Err(PyValueError::new_err(format!(
+            "start, end, ok: expected (n, {dim}) states and n flags"
+        )));
+    }
+    Ok(py.detach(|| {
+        let mut rows = vec![0.0; 2 * CHUNK * dim];
+        let mut e = [0.0; 2 * CHUNK];
+        let mut h = vec![0.0; 2 * CHUNK * 3];
+        let mut budget = [0.0; 2 * CHUNK];
+        let (mut count, mut worst, mut worst_relative) = (0, 0, 0.0);
+        for first in (0..n).step_by(CHUNK) {
+            let m = CHUNK.min(n - first);
+            // The chunk's start states, then its end states.
+            for (i, row) in (first..first + m).enumerate() {
+                for k in 0..dim {
+                    rows[i * dim + k] = start[[row, k]];
+                    rows[(m + i) * dim + k] = end[[row, k]];
+                }
+            }
+            spec.invariants(
+                &rows[..2 * m * dim],
+                &mut e[..2 * m],
+                &mut h[..2 * m * 3],
+                &mut budget[..2 * m],
+            );
+            for i in 0..m {
+                let (e0, e1) = (e[i], e[m + i]);
+                let scale = e0.abs().max(floor * budget[i].min(budget[m + i]));
+                let relative = (e1 - e0).abs() / scale;
+                if ok[first + i] && relative > fraction {
+                    count += 1;
+                    if count == 1 || relative > worst_relative {
+                        (worst, worst_relative) = (first + i, relative);
+                    }
+                }
+            }
+        }
+        (count, worst, worst_relative)
+    }))
 }
 
 /// The exact Kepler solution of `n` states `(n, 6)` at `k` times: `(n, k, 6)` and how
@@ -415,6 +551,7 @@ fn simd_level() -> &'static str {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEngine>()?;
     m.add_function(wrap_pyfunction!(invariants, m)?)?;
+    m.add_function(wrap_pyfunction!(energy_drift, m)?)?;
     m.add_function(wrap_pyfunction!(methods, m)?)?;
     m.add_function(wrap_pyfunction!(check_params, m)?)?;
     m.add_function(wrap_pyfunction!(engine_bytes, m)?)?;
