@@ -507,7 +507,11 @@ def _drive(
     chunk = least
     while sim.steps_done < schedule.steps:
         done = sim.steps_done
-        end = min(done + chunk, schedule.steps)
+        end = done + chunk
+        if end + chunk // 2 >= schedule.steps:
+            # A remainder under half a call rides with this one: a call fewer (each
+            # wakes the threads and waits for the last of them), none over 1.5 calls long.
+            end = schedule.steps
         if checkpoint is not None:
             end = min(end, checkpoint.next_step(done))
         started = time.perf_counter()

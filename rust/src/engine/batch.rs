@@ -1,8 +1,6 @@
 //! A batch of one system's states in blocks of `L` lanes: dispatches the blocks to the
 //! thread pool and collects their states, statuses and monitors.
 
-use rayon::prelude::*;
-
 use super::events::{EventPlan, EventRecord, EventSpec};
 use super::kernel::{export_states, BlockState, Monitor, SaveTarget, Stepper};
 use super::snapshot::{self, MonitorRecord, OrbitRecord};
@@ -234,19 +232,14 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         let slab = L * rows_total * dim;
         if self.blocks.len() == 1 {
             run(&mut self.blocks[0], out);
+        } else if slab == 0 {
+            pool::for_each_shared(threads, self.blocks.iter_mut(), |bs| run(bs, &mut []))?;
         } else {
-            let pool = pool::pool(threads)?;
-            let blocks = &mut self.blocks;
-            pool.install(|| {
-                if slab == 0 {
-                    blocks.par_iter_mut().for_each(|bs| run(bs, &mut []));
-                } else {
-                    blocks
-                        .par_iter_mut()
-                        .zip(out.par_chunks_mut(slab))
-                        .for_each(|(bs, o)| run(bs, o));
-                }
-            });
+            pool::for_each_shared(
+                threads,
+                self.blocks.iter_mut().zip(out.chunks_mut(slab)),
+                |(bs, o)| run(bs, o),
+            )?;
         }
         self.steps_done += steps;
         Ok(())

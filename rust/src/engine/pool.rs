@@ -3,7 +3,7 @@
 //! pools would deadlock, so each pool remembers the process that built it and a child
 //! builds its own (tokenizers' lesson).
 
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use rayon::{ThreadPool, ThreadPoolBuilder};
 
@@ -32,14 +32,53 @@ pub fn max_threads() -> usize {
     cores.saturating_mul(4).max(64)
 }
 
-pub fn pool(threads: Option<usize>) -> Result<Arc<ThreadPool>, Error> {
+/// The thread count a call runs on: `threads`, else the default, at most `max_threads()`.
+fn resolve(threads: Option<usize>) -> Result<usize, Error> {
     let threads = threads.unwrap_or_else(default_threads);
     if threads == 0 {
         return Err(invalid("threads: must be a positive integer or None"));
     }
     // Results never depend on the thread count: an absurd request (10⁵ threads would
     // exhaust the machine) runs on at most `max_threads()`.
-    let threads = threads.min(max_threads());
+    Ok(threads.min(max_threads()))
+}
+
+/// Runs `work` on every item of `items` on `threads` threads, the calling thread one of
+/// them. The caller starts on the first item at once while the others wake, and each
+/// item goes to the first thread free, so the threads end within one item of each
+/// other. Against a parallel iterator installed on the pool (the caller asleep, a worker
+/// woken to split the work and wake the next, the caller woken at the end) that is one
+/// wake-up instead of three on the way of every call; one thread runs with no pool.
+pub fn for_each_shared<I, F>(threads: Option<usize>, items: I, work: F) -> Result<(), Error>
+where
+    I: Iterator + Send,
+    I::Item: Send,
+    F: Fn(I::Item) + Sync,
+{
+    let threads = resolve(threads)?;
+    let queue = Mutex::new(items);
+    // The lock is held while an item is taken, never while it is worked on.
+    let next = || queue.lock().unwrap_or_else(PoisonError::into_inner).next();
+    let drain = || {
+        while let Some(item) = next() {
+            work(item);
+        }
+    };
+    if threads == 1 {
+        drain();
+        return Ok(());
+    }
+    pool(Some(threads))?.in_place_scope(|scope| {
+        for _ in 1..threads {
+            scope.spawn(|_| drain());
+        }
+        drain();
+    });
+    Ok(())
+}
+
+pub fn pool(threads: Option<usize>) -> Result<Arc<ThreadPool>, Error> {
+    let threads = resolve(threads)?;
     let pid = std::process::id();
     let mut guard = POOLS
         .lock()
@@ -64,4 +103,22 @@ pub fn pool(threads: Option<usize>) -> Result<Arc<ThreadPool>, Error> {
     );
     pools.by_threads.push((threads, p.clone()));
     Ok(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn for_each_shared_works_each_item_once_whatever_the_thread_count() {
+        for threads in [1, 2, 3, 8] {
+            let mut seen = vec![0u32; 1000];
+            for_each_shared(Some(threads), seen.iter_mut().enumerate(), |(i, s)| {
+                *s += 1 + u32::try_from(i).unwrap();
+            })
+            .unwrap();
+            assert!(seen.iter().enumerate().all(|(i, &s)| s == 1 + i as u32));
+        }
+        assert!(for_each_shared(Some(0), 0..1, |_| {}).is_err());
+    }
 }
