@@ -128,6 +128,45 @@ def test_save_every_none_keeps_initial_and_final() -> None:
     assert zero.status == "ok"
 
 
+def test_final_states_own_their_memory_and_statuses_keep_their_dtype() -> None:
+    # The engine writes the last row in place and `final` is copied from it: the two
+    # never alias, whichever way the last row was filled.
+    for save_every in (None, 30, 25):
+        traj = kf.integrate(kf.Kepler(), ecc_batch(40), 0.01, 100, save_every=save_every, threads=2)
+        assert traj.final.flags.c_contiguous and not np.shares_memory(traj.final, traj.y)
+        assert np.array_equal(traj.y[:, -1], traj.final)
+        assert traj.status.dtype == np.array(kf._core.STATUS_NAMES).dtype
+        assert (traj.status == "ok").all()
+
+
+def test_a_stopped_orbit_keeps_its_last_regular_state_as_final() -> None:
+    # A radial plunge: the orbit stops on its way to the centre.
+    batch = np.array([kepler_state(e=0.2), [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]] * 20)
+    for save_every in (None, 50):
+        traj = kf.integrate(kf.Kepler(collision_radius=1e-3), batch, 0.01, 200, save_every=save_every)
+        stopped = traj.status != "ok"
+        assert stopped[1::2].all() and not stopped[0::2].any()
+        assert np.isnan(traj.y[stopped, -1]).all() and np.isfinite(traj.final).all()
+        sim = kf.Simulation(kf.Kepler(collision_radius=1e-3), batch, 0.01, "yoshida4")
+        sim.step(200)
+        assert np.array_equal(sim.state, traj.final)
+
+
+def test_energy_drift_check_counts_only_orbits_that_ended_ok() -> None:
+    start = np.array([kepler_state(e=0.2)] * 3)
+    end = start.copy()
+    end[:, 3:] *= [[1.0], [1.5], [1.6]]  # orbits 1 and 2 gain energy, orbit 0 keeps it
+    e0 = kf.Kepler().energy(start)
+    relative = np.abs(kf.Kepler().energy(end) - e0) / np.abs(e0)
+    params = kf.Kepler()._params()
+    count, worst, worst_relative = kf._core.energy_drift("Kepler", params, start, end, np.array([True] * 3), 0.25, 1e-3)
+    assert (count, worst, worst_relative) == (2, 2, relative[2])
+    assert kf._core.energy_drift("Kepler", params, start, end, np.array([True, True, False]), 0.25, 1e-3)[:2] == (1, 1)
+    # Rows of a strided view are read where they are.
+    rows = np.stack([start, end], axis=1)
+    assert kf._core.energy_drift("Kepler", params, rows[:, 0], rows[:, 1], np.array([True] * 3), 0.25, 1e-3)[0] == 2
+
+
 def test_batch_shapes_and_status() -> None:
     traj = kf.integrate(kf.Kepler(), ecc_batch(6).reshape(2, 3, 6), 0.01, 250, save_every=100)
     assert traj.y.shape == (2, 3, 4, 6)
