@@ -4,7 +4,7 @@
 
 use std::fmt;
 
-use crate::engine::{build, engine_bytes, Engine, Settings};
+use crate::engine::{build, engine_bytes, Engine, Settings, LANES};
 use crate::error::{invalid, python_float, Error};
 use crate::integrators::{self, compositions, Scheme, EXACT};
 use crate::lanes::Block;
@@ -276,7 +276,8 @@ impl<S: SplitHamiltonian<N>, const N: usize> Configured for KickDrift<S, N> {
 
 /// Energy, angular momentum and energy budget (`SplitHamiltonian::energy_budget`,
 /// infinite for a system without a centre) of public states of `S`, through the
-/// engine's formulas.
+/// engine's formulas. In blocks of `LANES` states, the engine's width, so the formulas
+/// run vectorised (lanes never interact: a state's invariants are those of a block of one).
 pub fn invariants_of<S: SplitHamiltonian<N>, const N: usize>(
     sys: &S,
     y: &[f64],
@@ -284,13 +285,29 @@ pub fn invariants_of<S: SplitHamiltonian<N>, const N: usize>(
     h: &mut [f64],
     budget: &mut [f64],
 ) {
-    for (i, row) in y.chunks_exact(S::PUBLIC_DIM).enumerate() {
-        let b = Block::<N, 1>::from_states(&[sys.from_public(row)]);
-        energy[i] = sys.energy(&b.s)[0];
-        budget[i] = sys.energy_budget(&b.s)[0];
-        let l = sys.angular_momentum(&b.s);
-        for k in 0..3 {
-            h[3 * i + k] = l[k][0];
+    let dim = S::PUBLIC_DIM;
+    for (c, rows) in y.chunks(LANES * dim).enumerate() {
+        let lanes = rows.len() / dim;
+        if lanes == 0 {
+            break;
+        }
+        let mut states = [[0.0; N]; LANES];
+        for (state, row) in states.iter_mut().zip(rows.chunks_exact(dim)) {
+            *state = sys.from_public(row);
+        }
+        let b = Block::<N, LANES>::from_states(&states[..lanes]);
+        let (e, bud, l) = (
+            sys.energy(&b.s),
+            sys.energy_budget(&b.s),
+            sys.angular_momentum(&b.s),
+        );
+        let first = c * LANES;
+        for lane in 0..lanes {
+            energy[first + lane] = e[lane];
+            budget[first + lane] = bud[lane];
+            for k in 0..3 {
+                h[3 * (first + lane) + k] = l[k][lane];
+            }
         }
     }
 }
