@@ -1,8 +1,6 @@
 //! A batch of one system's states in blocks of `L` lanes: dispatches the blocks to the
 //! thread pool and collects their states, statuses and monitors.
 
-use rayon::prelude::*;
-
 use super::events::{EventPlan, EventRecord, EventSpec};
 use super::kernel::{export_states, BlockState, Monitor, SaveTarget, Stepper};
 use super::snapshot::{self, MonitorRecord, OrbitRecord};
@@ -234,31 +232,32 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         let slab = L * rows_total * dim;
         if self.blocks.len() == 1 {
             run(&mut self.blocks[0], out);
+        } else if slab == 0 {
+            pool::for_each_shared(threads, self.blocks.iter_mut(), |bs| run(bs, &mut []))?;
         } else {
-            let pool = pool::pool(threads)?;
-            let blocks = &mut self.blocks;
-            pool.install(|| {
-                if slab == 0 {
-                    blocks.par_iter_mut().for_each(|bs| run(bs, &mut []));
-                } else {
-                    blocks
-                        .par_iter_mut()
-                        .zip(out.par_chunks_mut(slab))
-                        .for_each(|(bs, o)| run(bs, o));
-                }
-            });
+            pool::for_each_shared(
+                threads,
+                self.blocks.iter_mut().zip(out.chunks_mut(slab)),
+                |(bs, o)| run(bs, o),
+            )?;
         }
         self.steps_done += steps;
         Ok(())
     }
 
-    fn states(&self, out: &mut [f64]) {
+    fn states_at(&self, out: &mut [f64], rows_total: usize, row: usize) {
         let dim = S::PUBLIC_DIM;
-        for (bs, o) in self.blocks.iter().zip(out.chunks_mut(L * dim)) {
+        for (bs, slab) in self.blocks.iter().zip(out.chunks_mut(L * rows_total * dim)) {
+            let target = SaveTarget {
+                out: slab,
+                rows_total,
+                row_offset: row,
+                dim,
+            };
             if self.settings.compensated {
-                export_states::<S, Compensated, N, L>(&self.system, &self.stepper, bs, o, dim);
+                export_states::<S, Compensated, N, L>(&self.system, &self.stepper, bs, target);
             } else {
-                export_states::<S, Plain, N, L>(&self.system, &self.stepper, bs, o, dim);
+                export_states::<S, Plain, N, L>(&self.system, &self.stepper, bs, target);
             }
         }
     }
