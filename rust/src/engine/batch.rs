@@ -87,15 +87,14 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Batch<S, N, L> {
                 state: bs.block.lane(lane),
                 comp: bs.block.lane_comp(lane),
                 stop: bs.stop(lane).copied(),
-                monitor: bs
-                    .monitor
-                    .as_deref()
-                    .map_or(MonitorRecord::default(), |m| MonitorRecord {
+                monitor: bs.monitor.as_deref().map_or(MonitorRecord::default(), |m| {
+                    MonitorRecord {
                         e0: m.e0[lane],
                         h0: [m.h0[0][lane], m.h0[1][lane], m.h0[2][lane]],
                         max_de: m.max_de[lane],
                         max_dh: m.max_dh[lane],
-                    }),
+                    }
+                }),
             })
         })
     }
@@ -171,9 +170,8 @@ mod spare {
 /// Bytes of the blocks of a batch of `n` states, monitors counted (an unmonitored
 /// engine holds less).
 pub fn bytes<const N: usize, const L: usize>(n: usize) -> usize {
-    n.div_ceil(L).saturating_mul(
-        std::mem::size_of::<BlockState<N, L>>() + std::mem::size_of::<Monitor<L>>(),
-    )
+    n.div_ceil(L)
+        .saturating_mul(std::mem::size_of::<BlockState<N, L>>() + std::mem::size_of::<Monitor<L>>())
 }
 
 impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S, N, L> {

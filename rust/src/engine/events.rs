@@ -1067,7 +1067,14 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
         let window_start = (done > 0).then(|| (bs.block, bs.monitor.as_deref().copied()));
         watch.clear();
         for j in 0..window {
-            run_steps::<S, U, N, L>(sys, stepper, &mut bs.block, rate, bs.monitor.as_deref_mut(), 1);
+            run_steps::<S, U, N, L>(
+                sys,
+                stepper,
+                &mut bs.block,
+                rate,
+                bs.monitor.as_deref_mut(),
+                1,
+            );
             let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
             let s = &reported.as_ref().unwrap_or(&bs.block).s;
             if watch.observe(sys, plan, s, j) {

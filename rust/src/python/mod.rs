@@ -237,9 +237,9 @@ impl PyEngine {
         let codes = codes.as_array();
         let mut names = try_with_capacity(codes.len(), "statuses").map_err(to_py_err)?;
         for &c in codes {
-            let name = table.get(usize::from(c)).ok_or_else(|| {
-                PyValueError::new_err(format!("codes: {c} is no status code"))
-            })?;
+            let name = table
+                .get(usize::from(c))
+                .ok_or_else(|| PyValueError::new_err(format!("codes: {c} is no status code")))?;
             names.push(*name);
         }
         Ok(PyArray1::from_vec(py, names))
@@ -457,7 +457,10 @@ fn propagate_kepler<'py>(
         Propagated::Done { failed } => {
             // SAFETY: `Done` means every one of the `len` values was written.
             unsafe { out.set_len(len) };
-            Ok((Some(PyArray1::from_vec(py, out).reshape([n, k, 6])?), failed))
+            Ok((
+                Some(PyArray1::from_vec(py, out).reshape([n, k, 6])?),
+                failed,
+            ))
         }
         Propagated::Infinite { index } => Ok((None, index)),
     }

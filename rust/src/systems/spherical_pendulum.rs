@@ -224,7 +224,11 @@ impl SplitHamiltonian<7> for SphericalPendulum {
             // lane at rest, 0/0, is computed and dropped).
             let taylor = h * (1.0 - a * a / 6.0);
             let quotient = h * (2.0 * sh * ch / a);
-            let sin_over_omega = if a.abs() < SMALL_ANGLE { taylor } else { quotient };
+            let sin_over_omega = if a.abs() < SMALL_ANGLE {
+                taylor
+            } else {
+                quotient
+            };
             let omega_sin = omega2[l] * sin_over_omega;
             let quadrant_before = quadrant(r[0], r[1]);
             // The drift keeps p_φ, so the azimuth turns one way all through it: that of
