@@ -6,7 +6,7 @@ use std::fmt;
 
 use crate::engine::{build, engine_bytes, Engine, Settings, LANES};
 use crate::error::{invalid, python_float, Error};
-use crate::integrators::{self, compositions, Scheme, EXACT};
+use crate::integrators::{compositions, Scheme, EXACT};
 use crate::lanes::Block;
 use crate::systems::{
     kepler, radial_kepler, simple_pendulum, spherical_pendulum, two_body, SplitHamiltonian,
@@ -508,7 +508,7 @@ mod tests {
         for force_gradient in [false, true] {
             assert_eq!(
                 kick_drift_schemes(force_gradient).len(),
-                integrators::method_names(force_gradient).len()
+                crate::integrators::method_names(force_gradient).len()
             );
         }
     }
