@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 from hypothesis import settings
 
 settings.register_profile("ci", max_examples=12, deadline=None, derandomize=True)
 settings.register_profile("dev", max_examples=12, deadline=None)
 settings.load_profile("ci")
+
+# The Ctrl-C tests send SIGINT to child processes. A suite started in the background of a
+# non-interactive shell (`cmd &`, as some CI runners and `nohup` do) inherits SIGINT
+# ignored, and so would every child, which then never sees the signal. Taking it back
+# here gives the children the default disposition, as an interactive run has.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def rotation(inclination: float, raan: float, arg_peri: float) -> np.ndarray:
