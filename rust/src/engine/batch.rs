@@ -1,7 +1,7 @@
 //! A batch of one system's states in blocks of `L` lanes: dispatches the blocks to the
 //! thread pool and collects their states, statuses and monitors.
 
-use super::events::{EventPlan, EventRecord, EventSpec};
+use super::events::{EventPlan, EventSpec, EventTable};
 use super::kernel::{export_states, BlockState, Monitor, SaveTarget, Stepper};
 use super::snapshot::{self, MonitorRecord, OrbitRecord};
 use super::{pool, simd, validate, Advance, Engine, OrbitStatus, Settings};
@@ -354,15 +354,19 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         self.plan.set_times(times)
     }
 
-    fn take_events(&mut self) -> Vec<EventRecord> {
+    fn take_events(&mut self) -> EventTable {
         let (sys, plan) = (&self.system, &self.plan);
-        let mut records = Vec::new();
+        let total = self.blocks.iter().map(|bs| bs.found.len()).sum();
+        let mut table = EventTable::with_capacity(total, S::PUBLIC_DIM);
         for (i, bs) in self.blocks.iter_mut().enumerate() {
-            let mut found = std::mem::take(&mut bs.found);
             // Found stretch by stretch: by lane, then in the order of the run.
-            found.sort_by_key(|f| f.lane);
-            records.extend(found.iter().map(|f| f.export(sys, plan, i * L)));
+            bs.found.sort_by_key(|f| f.lane);
+            for f in &bs.found {
+                f.export_into(sys, plan, i * L, &mut table);
+            }
+            // Emptied, not dropped: the next call's events reuse the memory.
+            bs.found.clear();
         }
-        records
+        table
     }
 }

@@ -3,8 +3,8 @@
 //! An event is a sign change of an event function of the public state between the ends
 //! of a step. The kernel evaluates every function on every lane after every step (one
 //! pass over the lanes, see [`Watch`]) and only flags the lanes that crossed; a flagged
-//! lane is then replayed alone from its chunk's start (the same arithmetic, so the same
-//! bits) and each crossing is located by root finding on the fraction θ of the step:
+//! lane is then replayed alone from its window's start (the same arithmetic, so the
+//! same bits) and each crossing is located by root finding on the fraction θ of the step:
 //! the state at θ is one sub-step of the method, of length θ·dt, from the step's start.
 //! A chosen output time is one such sub-step from the step before it, taken on a copy.
 //! Nothing here writes to the running block, so events and output times never change
@@ -407,24 +407,17 @@ impl EventPlan {
 }
 
 /// Per lane: every function's value (and for grazing passes its rate) at the last
-/// step's end, and the steps of the current chunk after which one changed sign; the
-/// state before the step a lane is about to cross in; the replay's reusable buffers.
+/// step's end, and the steps of the current window after which one changed sign; the
+/// replay's reusable buffers.
 #[derive(Clone, Debug)]
 pub struct Watch<const N: usize, const L: usize> {
     previous: Vec<Lanes<L>>,
     /// Per function watched for grazing passes, its θ-rate at the last step's end.
     rates: Vec<Lanes<L>>,
-    /// Per lane, bit j set when an event function changed sign in step j of the chunk
-    /// (or may have passed its value twice): a mask, so that recording it is one OR per
+    /// Per lane, bit j set when an event function may have changed sign in step j of
+    /// the window (or passed its value twice): a mask, so that recording it is one OR per
     /// vector of lanes, with no branch.
     changed: [u64; L],
-    /// The lanes `observe` last found about to cross.
-    near: [bool; L],
-    /// Per lane, its state before the step after the last one observed, kept when its
-    /// function came within two of its last step's change of zero (about to cross), so
-    /// that the step it crosses in can be replayed alone rather than from the chunk's
-    /// start (the same bits either way); None when not kept this chunk.
-    saved: Vec<Option<Start<N>>>,
     scratch: Scratch<N>,
 }
 
@@ -547,15 +540,12 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                 Vec::new()
             },
             changed: [0; L],
-            near: [false; L],
-            saved: vec![None; L],
             scratch: Scratch::default(),
         })
     }
 
-    /// Records the changes of sign in step `j` of the chunk (the block now holds the
-    /// states after it, `s` as reported); returns whether a lane that has not changed
-    /// yet this chunk is about to (see `saved`).
+    /// Records the changes of sign in step `j` of the window (the block now holds the
+    /// states after it, `s` as reported).
     #[inline(always)]
     fn observe<S: SplitHamiltonian<N>>(
         &mut self,
@@ -563,9 +553,8 @@ impl<const N: usize, const L: usize> Watch<N, L> {
         plan: &EventPlan,
         s: &[Lanes<L>; N],
         j: u64,
-    ) -> bool {
+    ) {
         let bit = 1u64 << j;
-        let mut near = [false; L];
         let ds = plan.watches_grazing().then(|| {
             let mut ds = [[0.0; L]; N];
             sys.derivative(s, &mut ds);
@@ -587,45 +576,21 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                             || (a > 0.0 && b <= 0.0)
                             || may_graze(a, m0[l], b, m1[l]);
                         self.changed[l] |= if changed { bit } else { 0 };
-                        near[l] |= b.abs() <= 2.0 * (b - a).abs();
                     }
                     *m0 = m1;
                 }
                 None => {
+                    // Every sign change and a few more (a zero at the step's start, a
+                    // product that underflows), in one multiplication and comparison
+                    // per lane; the replay takes the exact test (`crossings_in_step`).
                     for l in 0..L {
-                        let (a, b) = (previous[l], now[l]);
-                        let changed = (a < 0.0 && b >= 0.0) || (a > 0.0 && b <= 0.0);
-                        self.changed[l] |= if changed { bit } else { 0 };
-                        near[l] |= b.abs() <= 2.0 * (b - a).abs();
+                        let flagged = previous[l] * now[l] <= 0.0;
+                        self.changed[l] |= if flagged { bit } else { 0 };
                     }
                 }
             }
             *previous = now;
         }
-        self.near = near;
-        (0..L).fold(false, |any, l| any | (near[l] & (self.changed[l] == 0)))
-    }
-
-    /// Keeps the states of the lanes `observe` found about to cross: the block's now,
-    /// before the step after `steps` steps.
-    #[cold]
-    fn save_near(&mut self, bs: &BlockState<N, L>, steps: u64) {
-        for l in 0..bs.lanes {
-            if self.near[l] && self.changed[l] == 0 {
-                self.saved[l] = Some(Start {
-                    step: steps,
-                    state: bs.block.lane(l),
-                    comp: bs.block.lane_comp(l),
-                    monitor: bs.monitor.as_ref().map(|m| m.lane(l)),
-                });
-            }
-        }
-    }
-
-    /// Forgets the chunk's changes and kept states.
-    fn clear(&mut self) {
-        self.changed = [0; L];
-        self.saved.iter_mut().for_each(|s| *s = None);
     }
 }
 
@@ -640,35 +605,56 @@ pub struct Found<const N: usize> {
     pub state: [f64; N],
 }
 
-/// An exported event: the orbit's flat index, the index of its spec, its time and the
-/// public state there.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EventRecord {
-    pub orbit: usize,
-    pub event: usize,
-    pub t: f64,
+/// Exported events as flat columns, by orbit, each orbit's in the order met: the
+/// orbit's flat index, the index of its spec, its time, and the public state there
+/// (`y`: one row of the system's public size per event). Columns rather than a record
+/// per event: the export is then four appends per event, with no allocation of its own.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EventTable {
+    pub orbit: Vec<i64>,
+    pub event: Vec<i64>,
+    pub t: Vec<f64>,
     pub y: Vec<f64>,
 }
 
+impl EventTable {
+    pub fn with_capacity(events: usize, dim: usize) -> Self {
+        EventTable {
+            orbit: Vec::with_capacity(events),
+            event: Vec::with_capacity(events),
+            t: Vec::with_capacity(events),
+            y: Vec::with_capacity(events * dim),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+}
+
 impl<const N: usize> Found<N> {
-    pub fn export<S: SplitHamiltonian<N>>(
+    /// Appends this event of the block whose first lane is orbit `first_orbit`.
+    pub fn export_into<S: SplitHamiltonian<N>>(
         &self,
         sys: &S,
         plan: &EventPlan,
         first_orbit: usize,
-    ) -> EventRecord {
-        let mut y = vec![0.0; S::PUBLIC_DIM];
-        sys.to_public(&self.state, &mut y);
-        let t = match plan.time_slot {
+        table: &mut EventTable,
+    ) {
+        let at = table.y.len();
+        table.y.resize(at + S::PUBLIC_DIM, 0.0);
+        let y = &mut table.y[at..];
+        sys.to_public(&self.state, y);
+        table.t.push(match plan.time_slot {
             Some(slot) => y[slot],
             None => self.step as f64 * plan.dt + self.theta * plan.dt,
-        };
-        EventRecord {
-            orbit: first_orbit + self.lane,
-            event: self.event,
-            t,
-            y,
-        }
+        });
+        table.orbit.push((first_orbit + self.lane) as i64);
+        table.event.push(self.event as i64);
     }
 }
 
@@ -1032,18 +1018,21 @@ fn crossings_in_step<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     ]
 }
 
-/// Steps watched before the changes are looked at: a lane's changes in them are one
-/// 64-bit mask.
-const WINDOW: u64 = 64;
+/// Steps watched before the changes are looked at. A lane that changed sign is replayed
+/// alone from the window's start, so a window costs a copy of the block at its start
+/// (a few hundredths of a step per orbit at 8) and an event up to 7 replayed steps of
+/// one lane; at 64, with the states of lanes about to cross kept instead, the watch was
+/// half again a plain leapfrog step.
+const WINDOW: u64 = 8;
 
 /// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
 /// `first_step` steps) in windows of `WINDOW`, watching the event functions after each
-/// step, then replays alone each lane whose functions changed sign in the window: from
-/// its state before the step of its one change when that was kept (`Watch::saved`), else
-/// from the window's start, up to its last change. Their events go to `pending`; a lane
-/// that meets a terminal event stops there (unless a fault came first in the chunk: then
-/// it stops at the fault) and is parked. Returns whether a lane was parked. Inlined into
-/// the kernel, so that it is compiled for the kernel's vector instructions.
+/// step, then replays alone each lane whose functions changed sign in the window, from
+/// the window's start, locating its crossings in the steps that changed. Their events go
+/// to `pending`; a lane that meets a terminal event stops there (unless a fault came
+/// first in the chunk: then it stops at the fault) and is parked. Returns whether a lane
+/// was parked. Inlined into the kernel, so that it is compiled for the kernel's vector
+/// instructions.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
@@ -1065,7 +1054,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
         let at = first_step + done;
         // The chunk's start copy serves the first window.
         let window_start = (done > 0).then(|| (bs.block, bs.monitor.as_deref().copied()));
-        watch.clear();
+        watch.changed = [0; L];
         for j in 0..window {
             run_steps::<S, U, N, L>(
                 sys,
@@ -1077,12 +1066,10 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             );
             let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
             let s = &reported.as_ref().unwrap_or(&bs.block).s;
-            if watch.observe(sys, plan, s, j) {
-                watch.save_near(bs, at + j + 1);
-            }
+            watch.observe(sys, plan, s, j);
         }
         done += window;
-        if watch.changed[..bs.lanes].iter().all(|&m| m == 0) {
+        if watch.changed[..bs.lanes].iter().fold(0, |any, &m| any | m) == 0 {
             continue;
         }
         let (start_block, start_monitor) = match &window_start {
@@ -1095,23 +1082,18 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             if mask == 0 || !bs.running(lane) {
                 continue;
             }
-            // Steps from the window's start up to the last change.
-            let through = at + u64::from(64 - mask.leading_zeros());
-            let start = match watch.saved[lane] {
-                Some(kept) if mask.is_power_of_two() && kept.step + 1 == through => kept,
-                _ => Start {
-                    step: at,
-                    state: start_block.lane(lane),
-                    comp: start_block.lane_comp(lane),
-                    monitor: start_monitor.map(|m| m.lane(lane)),
-                },
+            let start = Start {
+                step: at,
+                state: start_block.lane(lane),
+                comp: start_block.lane_comp(lane),
+                monitor: start_monitor.map(|m| m.lane(lane)),
             };
             let Some(event_stop) = replay_lane::<S, U, N>(
                 sys,
                 stepper,
                 plan,
                 &start,
-                (lane, through - start.step),
+                (lane, mask),
                 pending,
                 &mut watch.scratch,
             ) else {
@@ -1156,14 +1138,16 @@ struct Start<const N: usize> {
     monitor: Option<Monitor<1>>,
 }
 
-/// Replays one flagged lane from `start` for `steps` steps, records its events in
-/// `found`, and returns its stop at its first terminal event.
+/// Replays one flagged lane from `start` through the steps set in `changed` (bit j:
+/// the step after `start.step + j` steps), records its events in `found`, and returns
+/// its stop at its first terminal event. The steps in between are taken without a look
+/// at the event functions: each lane's arithmetic is the same alone and in its block.
 fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     sys: &S,
     stepper: &Stepper,
     plan: &EventPlan,
     start: &Start<N>,
-    (lane, steps): (usize, u64),
+    (lane, mut changed): (usize, u64),
     found: &mut Vec<Found<N>>,
     scratch: &mut Scratch<N>,
 ) -> Option<Stop<N>> {
@@ -1182,14 +1166,27 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     } = scratch;
     // Events are found on the states as reported (a processed method's corrected ones).
     let reported = |b: &Block<N, 1>| stepper.reported::<S, U, N, 1>(sys, b).unwrap_or(*b);
-    let mut before_reported = reported(&b);
-    plan.values(sys, &before_reported.lane(0), g_start);
-    plan.rates(sys, &before_reported.lane(0), m_start);
-    for j in 0..steps {
-        let (before, before_monitor, before_rate) = (before_reported, monitor, rate);
+    let mut replayed = 0;
+    while changed != 0 {
+        let j = u64::from(changed.trailing_zeros());
+        changed &= changed - 1;
+        if j > replayed {
+            run_steps::<S, U, N, 1>(
+                sys,
+                stepper,
+                &mut b,
+                &mut rate,
+                monitor.as_mut(),
+                j - replayed,
+            );
+        }
+        let before = reported(&b);
+        plan.values(sys, &before.lane(0), g_start);
+        plan.rates(sys, &before.lane(0), m_start);
+        let (before_monitor, before_rate) = (monitor, rate);
         run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, monitor.as_mut(), 1);
+        replayed = j + 1;
         let after = reported(&b);
-        before_reported = after;
         plan.values(sys, &after.lane(0), g_end);
         plan.rates(sys, &after.lane(0), m_end);
         located.clear();
@@ -1240,8 +1237,6 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
                 });
             }
         }
-        std::mem::swap(g_start, g_end);
-        std::mem::swap(m_start, m_end);
     }
     None
 }
@@ -1293,6 +1288,27 @@ mod tests {
     use super::*;
     use crate::engine::Advance;
     use std::cell::Cell;
+
+    /// One exported event, for comparisons.
+    #[derive(Clone, Debug, PartialEq)]
+    struct EventRecord {
+        orbit: usize,
+        event: usize,
+        t: f64,
+        y: Vec<f64>,
+    }
+
+    fn records(table: EventTable) -> Vec<EventRecord> {
+        let dim = table.y.len() / table.len().max(1);
+        (0..table.len())
+            .map(|i| EventRecord {
+                orbit: table.orbit[i] as usize,
+                event: table.event[i] as usize,
+                t: table.t[i],
+                y: table.y[i * dim..(i + 1) * dim].to_vec(),
+            })
+            .collect()
+    }
 
     thread_local! {
         /// Sub-steps the locator took on this thread.
@@ -1371,7 +1387,7 @@ mod tests {
         let mut records = Vec::new();
         for &steps in calls {
             e.advance(Advance::steps(steps).threads(threads)).unwrap();
-            records.extend(e.take_events());
+            records.extend(super::tests::records(e.take_events()));
         }
         records.sort_by_key(|r| r.orbit);
         let mut out = vec![0.0; y.len()];
@@ -1484,14 +1500,14 @@ mod tests {
             .set_events(apsides(&spec, false), None, verbatim_components(&spec))
             .unwrap();
         first.advance(Advance::steps(517)).unwrap();
-        let mut events = first.take_events();
+        let mut events = records(first.take_events());
         let mut resumed = spec.engine("yoshida6", 0.01, true, false, &y).unwrap();
         resumed.restore(&first.snapshot().unwrap()).unwrap();
         resumed
             .set_events(apsides(&spec, false), None, verbatim_components(&spec))
             .unwrap();
         resumed.advance(Advance::steps(683)).unwrap();
-        events.extend(resumed.take_events());
+        events.extend(records(resumed.take_events()));
         events.sort_by_key(|r| r.orbit);
         assert_eq!(events, whole);
     }

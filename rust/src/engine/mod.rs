@@ -24,7 +24,7 @@ use crate::error::{invalid, Error};
 use crate::integrators::Scheme;
 use crate::systems::{Fault, SplitHamiltonian};
 use batch::Batch;
-use events::{EventRecord, EventSpec};
+use events::{EventSpec, EventTable};
 
 /// Block width of a batch: a multiple of every x86-64 vector width in f64.
 pub const LANES: usize = 32;
@@ -139,7 +139,7 @@ pub trait Engine: Send + Sync {
     /// (the sub-step from the step before it, on a copy); `save_every` rows are then off.
     fn set_output_times(&mut self, times: &[f64]) -> Result<(), Error>;
     /// The events met since the last call, by orbit, each orbit's in the order met.
-    fn take_events(&mut self) -> Vec<EventRecord>;
+    fn take_events(&mut self) -> EventTable;
 }
 
 /// A batch of `S` states, in blocks of one for a lone state and of `LANES` otherwise.

@@ -305,17 +305,13 @@ impl PyEngine {
         Bound<'py, PyArray1<f64>>,
         Bound<'py, PyArray2<f64>>,
     )> {
-        let records = self.inner.take_events();
-        let dim = self.inner.public_dim();
-        let orbit = records.iter().map(|r| r.orbit as i64).collect();
-        let event = records.iter().map(|r| r.event as i64).collect();
-        let t = records.iter().map(|r| r.t).collect();
-        let y: Vec<f64> = records.iter().flat_map(|r| r.y.iter().copied()).collect();
+        let table = self.inner.take_events();
+        let (n, dim) = (table.len(), self.inner.public_dim());
         Ok((
-            PyArray1::from_vec(py, orbit),
-            PyArray1::from_vec(py, event),
-            PyArray1::from_vec(py, t),
-            PyArray1::from_vec(py, y).reshape([records.len(), dim])?,
+            PyArray1::from_vec(py, table.orbit),
+            PyArray1::from_vec(py, table.event),
+            PyArray1::from_vec(py, table.t),
+            PyArray1::from_vec(py, table.y).reshape([n, dim])?,
         ))
     }
 }
