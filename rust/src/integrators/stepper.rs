@@ -3,7 +3,7 @@
 use super::processed::ScaledProcessor;
 use super::Splitting;
 use crate::lanes::{add_scaled, Block, Lanes, Update};
-use crate::systems::SplitHamiltonian;
+use crate::systems::{apply_kick, SplitHamiltonian};
 
 /// A splitting's coefficients multiplied by the step (the gradient ones by its cube),
 /// computed once per run.
@@ -87,9 +87,16 @@ pub fn splitting_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L
         // lanes per force evaluation where the system fuses it, so that the additions
         // (four per update when compensated) overlap the square root and the division.
         for i in 0..m - 1 {
-            sys.kick_drift_rate::<U, L>(b, rate, c.kicks[i], c.drifts[i], None);
+            sys.kick_drift_rate::<U, L>(b, rate, None, c.kicks[i], c.drifts[i], None);
         }
-        sys.kick_drift_rate::<U, L>(b, rate, c.kicks[m - 1], c.drifts[m - 1], Some(c.kicks[m]));
+        sys.kick_drift_rate::<U, L>(
+            b,
+            rate,
+            None,
+            c.kicks[m - 1],
+            c.drifts[m - 1],
+            Some(c.kicks[m]),
+        );
         return;
     }
     // kick drift | rate kick drift | … | rate kick, a force-gradient kick computing its
@@ -137,7 +144,14 @@ pub fn splitting_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const 
             // chain from step to step (Kepler: 21.9 ns a step before, 19.2-19.7 after).
             let (h_kick, h_drift, h_last) = (c.kicks[0], c.drifts[0], c.kicks[1]);
             for _ in 0..steps {
-                sys.kick_drift_rate::<U, 1>(&mut local, &mut r, h_kick, h_drift, Some(h_last));
+                sys.kick_drift_rate::<U, 1>(
+                    &mut local,
+                    &mut r,
+                    None,
+                    h_kick,
+                    h_drift,
+                    Some(h_last),
+                );
             }
         } else {
             for _ in 0..steps {
@@ -148,6 +162,18 @@ pub fn splitting_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const 
             (b.s[k][0], b.comp[k][0], rate[k][0]) = (local.s[k][0], local.comp[k][0], r[k][0]);
         }
         b.closest[0] = local.closest[0];
+    } else if c.drifts.len() == 1 && c.gradients.is_empty() && !c.drift_ends && steps > 0 {
+        // Leapfrog: each step's closing kick carried into the next step's pass (the same
+        // operations on every value, in the same order), so that a pass ends at its force
+        // evaluation and a system can pipeline it over the lanes (Kepler: plain 2.5-2.9
+        // -> 2.25-2.3 ns per orbit-step, compensated 3.98 -> 3.65-3.75). Yoshida's
+        // three passes ran slower so (plain 6.1-6.5 -> 7.9-11.8 ns).
+        let (h_kick, h_drift, h_last) = (c.kicks[0], c.drifts[0], c.kicks[1]);
+        sys.kick_drift_rate::<U, L>(b, rate, None, h_kick, h_drift, None);
+        for _ in 1..steps {
+            sys.kick_drift_rate::<U, L>(b, rate, Some(h_last), h_kick, h_drift, None);
+        }
+        apply_kick::<S, U, N, L>(b, rate, h_last);
     } else {
         for _ in 0..steps {
             splitting_step::<S, U, N, L>(sys, c, b, rate);

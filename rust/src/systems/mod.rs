@@ -124,18 +124,23 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
         }
     }
 
-    /// kick(`h_kick`) at the cached `rate`, drift(`h_drift`), the kick rate at the new
-    /// coordinates (into `rate`), then kick(`h_last`) at it if given: one force
+    /// kick(`h_first`) at the cached `rate` if given (the previous step's closing kick,
+    /// carried into this pass), kick(`h_kick`) at it, drift(`h_drift`), the kick rate at
+    /// the new coordinates (into `rate`), then kick(`h_last`) at it if given: one force
     /// evaluation of a step and the updates around it. Fusable as `kick_drift`.
     #[inline(always)]
     fn kick_drift_rate<U: Update, const L: usize>(
         &self,
         b: &mut Block<N, L>,
         rate: &mut [Lanes<L>; N],
+        h_first: Option<f64>,
         h_kick: f64,
         h_drift: f64,
         h_last: Option<f64>,
     ) {
+        if let Some(h) = h_first {
+            apply_kick::<Self, U, N, L>(b, rate, h);
+        }
         apply_kick::<Self, U, N, L>(b, rate, h_kick);
         self.drift::<U, L>(b, h_drift);
         self.kick_rate(b, rate);

@@ -67,10 +67,16 @@ impl SplitHamiltonian<6> for Kepler {
         &self,
         b: &mut Block<6, L>,
         rate: &mut [Lanes<L>; 6],
+        h_first: Option<f64>,
         h_kick: f64,
         h_drift: f64,
         h_last: Option<f64>,
     ) {
+        if let Some(h_first) = h_first {
+            return kick_kick_drift_rate_pipelined::<U, L>(
+                self.gm, b, rate, h_first, h_kick, h_drift,
+            );
+        }
         let (r, v) = b.s.split_at_mut(3);
         let (cr, cv) = b.comp.split_at_mut(3);
         let (last, h) = (h_last.is_some(), h_last.unwrap_or(0.0));
@@ -214,11 +220,85 @@ impl SplitHamiltonian<6> for Kepler {
     }
 }
 
+/// Lanes the force evaluation of `kick_kick_drift_rate_pipelined` trails its updates by.
+const FORCE_LAG: usize = 16;
+
+/// `kick_drift_rate` with a carried kick and no closing one (a leapfrog step's pass
+/// between two others), software-pipelined over the lanes: the loop that updates lane `l`
+/// evaluates the force of lane `l - lag`, whose r² is known by then, so the square root
+/// and the division of one lane overlap the additions of the next instead of holding the
+/// out-of-order window. Each lane's operations are those of the sub-flows in turn, in the
+/// same order, so the bits are those of the plain loop.
+#[inline(always)]
+fn kick_kick_drift_rate_pipelined<U: Update, const L: usize>(
+    gm: f64,
+    b: &mut Block<6, L>,
+    rate: &mut [Lanes<L>; 6],
+    h_first: f64,
+    h_kick: f64,
+    h_drift: f64,
+) {
+    let lag = if L >= 2 * FORCE_LAG { FORCE_LAG } else { L };
+    let Block { s, comp, closest } = b;
+    let (r, v) = s.split_at_mut(3);
+    let (cr, cv) = comp.split_at_mut(3);
+    let mut r2 = [0.0; L];
+    let h = (h_first, h_kick, h_drift);
+    for l in 0..lag {
+        lane_kicks_drift::<U, L>(r, v, cr, cv, rate, &mut r2, l, h);
+    }
+    for l in lag..L {
+        lane_kicks_drift::<U, L>(r, v, cr, cv, rate, &mut r2, l, h);
+        lane_force(gm, r, closest, rate, r2[l - lag], l - lag);
+    }
+    for l in L - lag..L {
+        lane_force(gm, r, closest, rate, r2[l], l);
+    }
+}
+
+/// Lane `l`'s kicks `h.0` and `h.1` at the cached rate, its drift `h.2`, and its new r².
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn lane_kicks_drift<U: Update, const L: usize>(
+    r: &mut [Lanes<L>],
+    v: &mut [Lanes<L>],
+    cr: &mut [Lanes<L>],
+    cv: &mut [Lanes<L>],
+    rate: &[Lanes<L>; 6],
+    r2: &mut [f64; L],
+    l: usize,
+    (h_first, h_kick, h_drift): (f64, f64, f64),
+) {
+    for i in 0..3 {
+        U::add(&mut v[i][l], &mut cv[i][l], h_first * rate[3 + i][l]);
+        U::add(&mut v[i][l], &mut cv[i][l], h_kick * rate[3 + i][l]);
+        U::add(&mut r[i][l], &mut cr[i][l], h_drift * v[i][l]);
+    }
+    r2[l] = lane_r2(r, l);
+}
+
+/// Lane `l`'s kick rate from its r², into `rate`.
+#[inline(always)]
+fn lane_force<const L: usize>(
+    gm: f64,
+    r: &[Lanes<L>],
+    closest: &mut Lanes<L>,
+    rate: &mut [Lanes<L>; 6],
+    r2: f64,
+    l: usize,
+) {
+    closest[l] = closer(closest[l], r2);
+    let k = -gm / (r2 * r2.sqrt());
+    for i in 0..3 {
+        rate[3 + i][l] = k * r[i][l];
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::integrators::compositions::splittings;
-    use crate::integrators::stepper::{splitting_step, ScaledSplitting};
+    use crate::integrators::stepper::{splitting_step, splitting_steps, ScaledSplitting};
     use crate::lanes::{Compensated, Plain};
     use crate::systems::kepler::KeplerParams;
 
@@ -316,6 +396,60 @@ mod tests {
                 run::<_, Plain>(&Unfused(k), method, 500),
             );
             assert_eq!(fused.s, plain.s, "{method}");
+        }
+    }
+
+    /// A block wide enough for the pipelined passes (the force trailing the updates by
+    /// `FORCE_LAG` lanes), advanced by `splitting_steps` (closing kicks carried into the
+    /// next pass) on `sys`, and by `splitting_step` one step at a time on the sub-flows.
+    fn carried_and_single<U: Update>(k: &Kepler, method: &str, steps: u64) -> [Block<6, 32>; 2] {
+        let states: Vec<[f64; 6]> = (0..32)
+            .map(|i| {
+                let t = 0.2 * i as f64;
+                [
+                    1.2 * t.cos(),
+                    0.9 * t.sin(),
+                    0.05 * t,
+                    -0.6 * t.sin(),
+                    0.8 * t.cos(),
+                    0.02,
+                ]
+            })
+            .collect();
+        let splitting = splittings().into_iter().find(|s| s.name == method).unwrap();
+        let c = ScaledSplitting::new(&splitting, 0.003);
+        let mut carried = Block::<6, 32>::from_states(&states);
+        let mut rate = [[0.0; 32]; 6];
+        k.kick_rate(&mut carried, &mut rate);
+        // In two calls, as the engine's chunks make them.
+        splitting_steps::<_, U, 6, 32>(k, &c, &mut carried, &mut rate, steps / 3);
+        splitting_steps::<_, U, 6, 32>(k, &c, &mut carried, &mut rate, steps - steps / 3);
+        let unfused = Unfused(*k);
+        let mut single = Block::<6, 32>::from_states(&states);
+        let mut rate = [[0.0; 32]; 6];
+        unfused.kick_rate(&mut single, &mut rate);
+        for _ in 0..steps {
+            splitting_step::<_, U, 6, 32>(&unfused, &c, &mut single, &mut rate);
+        }
+        [carried, single]
+    }
+
+    #[test]
+    fn carried_pipelined_passes_give_the_bits_of_single_steps() {
+        let k = Kepler(KeplerParams::new(1.3, None, 0.0));
+        for method in ["leapfrog", "yoshida4", "blanesmoan6", "kahanli8"] {
+            let [carried, single] = carried_and_single::<Compensated>(&k, method, 500);
+            assert_eq!(
+                (carried.s, carried.comp, carried.closest),
+                (single.s, single.comp, single.closest),
+                "{method}"
+            );
+            let [carried, single] = carried_and_single::<Plain>(&k, method, 500);
+            assert_eq!(
+                (carried.s, carried.closest),
+                (single.s, single.closest),
+                "{method}"
+            );
         }
     }
 }
