@@ -336,10 +336,14 @@ proptest! {
 fn the_fuzzer_builds_engines() {
     // The property above, again, counting how many of its cases got as far as an engine.
     let before = BUILT.load(std::sync::atomic::Ordering::Relaxed);
-    let mut runner = proptest::test_runner::TestRunner::new(Config {
+    // A fixed seed: the count is then a fact of the generator, not a draw that can fall
+    // below the bound on an unlucky run (23 of 100 was seen).
+    let config = Config {
         cases: 100,
         ..Config::default()
-    });
+    };
+    let rng = proptest::test_runner::TestRng::deterministic_rng(config.rng_algorithm);
+    let mut runner = proptest::test_runner::TestRunner::new_with_rng(config, rng);
     runner
         .run(&runs(), |run| exercise(run).map_err(TestCaseError::fail))
         .unwrap();
