@@ -233,9 +233,15 @@ def gather(parts: Sequence[tuple[IntArray, IntArray, FloatArray, FloatArray]], k
     then in the order met): sorted by orbit, each orbit's events kept in run order."""
     if not parts:
         return empty_events(kinds, batch_shape, dim, system)
-    orbit = np.concatenate([p[0] for p in parts]).astype(np.int64)
-    event = np.concatenate([p[1] for p in parts]).astype(np.int64)
-    t = np.concatenate([p[2] for p in parts])
-    y = np.concatenate([p[3][:, :dim] for p in parts])
-    order = np.argsort(orbit, kind="stable")
-    return Events(orbit[order], event[order], t[order], np.ascontiguousarray(y[order]), tuple(kinds), batch_shape, system)
+    def joined(i: int) -> Any:
+        return parts[0][i] if len(parts) == 1 else np.concatenate([p[i] for p in parts])
+
+    orbit = np.asarray(joined(0), dtype=np.int64)
+    event = np.asarray(joined(1), dtype=np.int64)
+    t = joined(2)
+    y = np.ascontiguousarray(joined(3)[:, :dim])
+    if orbit.size > 1 and not bool(np.all(orbit[1:] >= orbit[:-1])):
+        # Several takes: merged by orbit, each orbit's events kept in run order.
+        order = np.argsort(orbit, kind="stable")
+        orbit, event, t, y = orbit[order], event[order], t[order], y[order]
+    return Events(orbit, event, t, y, tuple(kinds), batch_shape, system)

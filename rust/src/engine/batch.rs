@@ -358,11 +358,25 @@ impl<S: SplitHamiltonian<N>, const N: usize, const L: usize> Engine for Batch<S,
         let (sys, plan) = (&self.system, &self.plan);
         let total = self.blocks.iter().map(|bs| bs.found.len()).sum();
         let mut table = EventTable::with_capacity(total, S::PUBLIC_DIM);
+        let mut order = Vec::new();
         for (i, bs) in self.blocks.iter_mut().enumerate() {
-            // Found stretch by stretch: by lane, then in the order of the run.
-            bs.found.sort_by_key(|f| f.lane);
+            // Found stretch by stretch: by lane (a counting sort, stable: each lane's
+            // events stay in the order of the run), exported in that order.
+            let mut next = [0usize; L];
             for f in &bs.found {
-                f.export_into(sys, plan, i * L, &mut table);
+                next[f.lane] += 1;
+            }
+            let mut at = 0;
+            for n in next.iter_mut() {
+                (*n, at) = (at, at + *n);
+            }
+            order.resize(bs.found.len(), 0);
+            for (k, f) in bs.found.iter().enumerate() {
+                order[next[f.lane]] = k;
+                next[f.lane] += 1;
+            }
+            for &k in &order {
+                bs.found[k].export_into(sys, plan, i * L, &mut table);
             }
             // Emptied, not dropped: the next call's events reuse the memory.
             bs.found.clear();

@@ -97,19 +97,13 @@ impl EventFunction {
     fn max_index(&self) -> usize {
         match *self {
             EventFunction::Component { index, .. } => index,
+            // Plain comparisons: the kernel's watch asks it at every step.
             EventFunction::RadialMotion {
                 r,
                 r_other,
                 v,
                 v_other,
-            } => {
-                [Some(r), r_other, Some(v), v_other]
-                    .into_iter()
-                    .flatten()
-                    .max()
-                    .unwrap_or(0)
-                    + 2
-            }
+            } => r.max(v).max(r_other.unwrap_or(0)).max(v_other.unwrap_or(0)) + 2,
         }
     }
 }
@@ -418,7 +412,18 @@ pub struct Watch<const N: usize, const L: usize> {
     /// the window (or passed its value twice): a mask, so that recording it is one OR per
     /// vector of lanes, with no branch.
     changed: [u64; L],
+    /// The block at the current window's start (its compensation terms only when
+    /// compensated: a plain update never changes them), the replay's starting point.
+    start: WindowStart<N, L>,
     scratch: Scratch<N>,
+}
+
+/// What a replay starts from: the states, compensation terms and monitor of a block.
+#[derive(Clone, Copy, Debug)]
+struct WindowStart<const N: usize, const L: usize> {
+    s: [Lanes<L>; N],
+    comp: [Lanes<L>; N],
+    monitor: Option<Monitor<L>>,
 }
 
 /// Buffers a replay reuses from lane to lane, so that locating an event allocates nothing.
@@ -435,9 +440,72 @@ struct Scratch<const N: usize> {
     fraction: Option<ScaledSplitting>,
 }
 
-/// Every lane's value of `f` at the block's states: straight from the lanes when `f`
-/// reads verbatim components only, else through each lane's public state (built in a
-/// buffer of the internal size: no system's public state is larger).
+/// Every lane's value of `f` at the block's states, handed to `sink(lane, value)` in
+/// lane order: straight from the lanes when `f` reads verbatim components only, else
+/// through each lane's public state (built in a buffer of the internal size: no system's
+/// public state is larger). A sink rather than a returned array, so that the kernel's
+/// watch compares and stores each value in the same pass over the lanes.
+#[inline(always)]
+fn for_lane_values<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+    sys: &S,
+    f: &EventFunction,
+    verbatim: usize,
+    s: &[Lanes<L>; N],
+    mut sink: impl FnMut(usize, f64),
+) {
+    if f.max_index() >= verbatim {
+        for l in 0..L {
+            let mut y = [0.0; N];
+            sys.to_public(&std::array::from_fn(|k| s[k][l]), &mut y);
+            sink(l, f.eval(&y));
+        }
+        return;
+    }
+    match *f {
+        EventFunction::Component { index, value } => {
+            let x = &s[index];
+            for l in 0..L {
+                sink(l, x[l] - value);
+            }
+        }
+        // `eval_with`'s arithmetic, written as whole-lane passes.
+        EventFunction::RadialMotion {
+            r,
+            r_other: None,
+            v,
+            v_other: None,
+        } => {
+            let (r0, r1, r2) = (&s[r], &s[r + 1], &s[r + 2]);
+            let (v0, v1, v2) = (&s[v], &s[v + 1], &s[v + 2]);
+            for l in 0..L {
+                sink(l, r0[l] * v0[l] + r1[l] * v1[l] + r2[l] * v2[l]);
+            }
+        }
+        EventFunction::RadialMotion {
+            r,
+            r_other: Some(ro),
+            v,
+            v_other: Some(vo),
+        } => {
+            for l in 0..L {
+                let d = |a: usize, b: usize| s[a][l] - s[b][l];
+                sink(
+                    l,
+                    d(r, ro) * d(v, vo)
+                        + d(r + 1, ro + 1) * d(v + 1, vo + 1)
+                        + d(r + 2, ro + 2) * d(v + 2, vo + 2),
+                );
+            }
+        }
+        EventFunction::RadialMotion { .. } => {
+            for l in 0..L {
+                sink(l, f.eval_with(|i| s[i][l]));
+            }
+        }
+    }
+}
+
+/// `for_lane_values` gathered into an array.
 #[inline(always)]
 fn lane_values<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     sys: &S,
@@ -445,52 +513,9 @@ fn lane_values<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     verbatim: usize,
     s: &[Lanes<L>; N],
 ) -> Lanes<L> {
-    if f.max_index() < verbatim {
-        let mut g = [0.0; L];
-        match *f {
-            EventFunction::Component { index, value } => {
-                for l in 0..L {
-                    g[l] = s[index][l] - value;
-                }
-            }
-            // `eval_with`'s arithmetic, written as whole-lane passes.
-            EventFunction::RadialMotion {
-                r,
-                r_other: None,
-                v,
-                v_other: None,
-            } => {
-                for l in 0..L {
-                    g[l] =
-                        s[r][l] * s[v][l] + s[r + 1][l] * s[v + 1][l] + s[r + 2][l] * s[v + 2][l];
-                }
-            }
-            EventFunction::RadialMotion {
-                r,
-                r_other: Some(ro),
-                v,
-                v_other: Some(vo),
-            } => {
-                for l in 0..L {
-                    let d = |a: usize, b: usize| s[a][l] - s[b][l];
-                    g[l] = d(r, ro) * d(v, vo)
-                        + d(r + 1, ro + 1) * d(v + 1, vo + 1)
-                        + d(r + 2, ro + 2) * d(v + 2, vo + 2);
-                }
-            }
-            EventFunction::RadialMotion { .. } => {
-                for (l, g) in g.iter_mut().enumerate() {
-                    *g = f.eval_with(|i| s[i][l]);
-                }
-            }
-        }
-        return g;
-    }
-    std::array::from_fn(|l| {
-        let mut y = [0.0; N];
-        sys.to_public(&std::array::from_fn(|k| s[k][l]), &mut y);
-        f.eval(&y)
-    })
+    let mut g = [0.0; L];
+    for_lane_values(sys, f, verbatim, s, |l, x| g[l] = x);
+    g
 }
 
 /// Every lane's θ-rate of the functions watched for grazing passes at the block's
@@ -540,6 +565,11 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                 Vec::new()
             },
             changed: [0; L],
+            start: WindowStart {
+                s: b.s,
+                comp: b.comp,
+                monitor: None,
+            },
             scratch: Scratch::default(),
         })
     }
@@ -566,9 +596,9 @@ impl<const N: usize, const L: usize> Watch<N, L> {
             .zip(self.previous.iter_mut())
             .enumerate()
         {
-            let now = lane_values(sys, f, plan.verbatim, s);
             match ds.as_ref().filter(|_| plan.grazing[k]) {
                 Some(ds) => {
+                    let now = lane_values(sys, f, plan.verbatim, s);
                     let (m1, m0) = (lane_rates(plan, k, s, ds), &mut self.rates[k]);
                     for l in 0..L {
                         let (a, b) = (previous[l], now[l]);
@@ -578,18 +608,21 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                         self.changed[l] |= if changed { bit } else { 0 };
                     }
                     *m0 = m1;
+                    *previous = now;
                 }
                 None => {
                     // Every sign change and a few more (a zero at the step's start, a
                     // product that underflows), in one multiplication and comparison
-                    // per lane; the replay takes the exact test (`crossings_in_step`).
-                    for l in 0..L {
-                        let flagged = previous[l] * now[l] <= 0.0;
-                        self.changed[l] |= if flagged { bit } else { 0 };
-                    }
+                    // per lane, in the pass that evaluates the function; the replay
+                    // takes the exact test (`crossings_in_step`).
+                    let changed = &mut self.changed;
+                    for_lane_values(sys, f, plan.verbatim, s, |l, now| {
+                        let flagged = previous[l] * now <= 0.0;
+                        changed[l] |= if flagged { bit } else { 0 };
+                        previous[l] = now;
+                    });
                 }
             }
-            *previous = now;
         }
     }
 }
@@ -1053,7 +1086,13 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
         let window = WINDOW.min(chunk - done);
         let at = first_step + done;
         // The chunk's start copy serves the first window.
-        let window_start = (done > 0).then(|| (bs.block, bs.monitor.as_deref().copied()));
+        if done > 0 {
+            watch.start.s = bs.block.s;
+            if U::COMPENSATED {
+                watch.start.comp = bs.block.comp;
+            }
+            watch.start.monitor = bs.monitor.as_deref().copied();
+        }
         watch.changed = [0; L];
         for j in 0..window {
             run_steps::<S, U, N, L>(
@@ -1072,21 +1111,34 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
         if watch.changed[..bs.lanes].iter().fold(0, |any, &m| any | m) == 0 {
             continue;
         }
-        let (start_block, start_monitor) = match &window_start {
-            Some((b, m)) => (b, m.as_ref()),
-            None => (&chunk_start.block, chunk_start.monitor.as_deref()),
-        };
         let mut stopped = false;
         for lane in 0..bs.lanes {
             let mask = watch.changed[lane];
             if mask == 0 || !bs.running(lane) {
                 continue;
             }
-            let start = Start {
-                step: at,
-                state: start_block.lane(lane),
-                comp: start_block.lane_comp(lane),
-                monitor: start_monitor.map(|m| m.lane(lane)),
+            let start = if done == window {
+                let b = &chunk_start.block;
+                Start {
+                    step: at,
+                    state: b.lane(lane),
+                    comp: b.lane_comp(lane),
+                    monitor: chunk_start.monitor.as_deref().map(|m| m.lane(lane)),
+                }
+            } else {
+                let w = &watch.start;
+                // A plain update leaves the compensation terms as they were.
+                let comp = if U::COMPENSATED {
+                    &w.comp
+                } else {
+                    &bs.block.comp
+                };
+                Start {
+                    step: at,
+                    state: std::array::from_fn(|k| w.s[k][lane]),
+                    comp: std::array::from_fn(|k| comp[k][lane]),
+                    monitor: w.monitor.as_ref().map(|m| m.lane(lane)),
+                }
             };
             let Some(event_stop) = replay_lane::<S, U, N>(
                 sys,
