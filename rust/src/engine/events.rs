@@ -2,7 +2,8 @@
 //!
 //! An event is a sign change of an event function of the public state between the ends
 //! of a step. The kernel evaluates every function on every lane after every step (one
-//! pass over the lanes, see [`Watch`]) and only flags the lanes that crossed; a flagged
+//! pass over the lanes, see [`Watch`]; a Kepler orbit's apsides inside the method's own
+//! passes, see `watched_in_pass`) and only flags the lanes that crossed; a flagged
 //! lane is then replayed alone from its window's start (the same arithmetic, so the
 //! same bits) and each crossing is located by root finding on the fraction θ of the step:
 //! the state at θ is one sub-step of the method, of length θ·dt, from the step's start.
@@ -12,7 +13,9 @@
 
 use super::kernel::{self, initial_rate, run_steps, BlockState, Monitor, Stepper, Stop};
 use crate::error::{invalid, Error};
-use crate::integrators::stepper::{rk4_step, splitting_step, ScaledSplitting};
+use crate::integrators::stepper::{
+    carried_leapfrog, kick_ended_step, rk4_step, splitting_step, ScaledSplitting,
+};
 use crate::lanes::{Block, Lanes, Update};
 use crate::registry::SystemSpec;
 use crate::systems::{Fault, SplitHamiltonian};
@@ -611,18 +614,87 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                     *previous = now;
                 }
                 None => {
-                    // Every sign change and a few more (a zero at the step's start, a
-                    // product that underflows), in one multiplication and comparison
-                    // per lane, in the pass that evaluates the function; the replay
-                    // takes the exact test (`crossings_in_step`).
                     let changed = &mut self.changed;
                     for_lane_values(sys, f, plan.verbatim, s, |l, now| {
-                        let flagged = previous[l] * now <= 0.0;
-                        changed[l] |= if flagged { bit } else { 0 };
-                        previous[l] = now;
+                        flag_sign_change(&mut previous[l], &mut changed[l], bit, now)
                     });
                 }
             }
+        }
+    }
+}
+
+/// Sets `bit` of `changed` when a function may have changed sign between `*previous`
+/// and `now`, and keeps `now`: every sign change and a few more (a zero at the step's
+/// start, a product that underflows) in one multiplication and comparison, no branch,
+/// in the pass that evaluates the function; the replay takes the exact test
+/// (`crossings_in_step`).
+#[inline(always)]
+fn flag_sign_change(previous: &mut f64, changed: &mut u64, bit: u64, now: f64) {
+    let flagged = *previous * now <= 0.0;
+    *changed |= if flagged { bit } else { 0 };
+    *previous = now;
+}
+
+/// The apsis function of `[x, y, z, vx, vy, vz]`, the one a system's passes can watch.
+const RADIAL_MOTION_OF_SLOTS_0_TO_5: EventFunction = EventFunction::RadialMotion {
+    r: 0,
+    r_other: None,
+    v: 3,
+    v_other: None,
+};
+
+/// The run's splitting when its own passes can watch the plan's functions: the apsides
+/// alone, of a system whose passes see its radial motion (`SEES_RADIAL_MOTION`), stepped
+/// by a splitting with kicks at its ends and no corrector, with no monitor (which must
+/// see every step's end). The passes then watch each lane while they hold its state,
+/// and the leapfrog keeps its carried closing kicks, where a separate watch took a pass
+/// of its own and a closing kick at every step.
+fn watched_in_pass<'a, S: SplitHamiltonian<N>, const N: usize>(
+    stepper: &'a Stepper,
+    plan: &EventPlan,
+    monitored: bool,
+) -> Option<&'a ScaledSplitting> {
+    match stepper {
+        Stepper::Splitting(c)
+            if S::SEES_RADIAL_MOTION
+                && !monitored
+                && c.processor.is_none()
+                && c.kicks_at_ends()
+                && plan.verbatim >= 6
+                && !plan.watches_grazing()
+                && plan.functions == [RADIAL_MOTION_OF_SLOTS_0_TO_5] =>
+        {
+            Some(c)
+        }
+        _ => None,
+    }
+}
+
+/// `window` steps of the splitting `c` (see `watched_in_pass`), their changes of sign
+/// recorded in `watch` as `Watch::observe` records them, bit for bit.
+#[inline(always)]
+fn steps_watched_in_pass<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    plan: &EventPlan,
+    c: &ScaledSplitting,
+    b: &mut Block<N, L>,
+    rate: &mut [Lanes<L>; N],
+    watch: &mut Watch<N, L>,
+    window: u64,
+) {
+    let (previous, changed) = (&mut watch.previous[0], &mut watch.changed);
+    if c.is_leapfrog() {
+        carried_leapfrog::<S, U, N, L>(sys, c, b, rate, window, |j, l, g| {
+            flag_sign_change(&mut previous[l], &mut changed[l], 1 << j, g)
+        });
+        // The window's last step ends with its closing kick, after the passes.
+        watch.observe(sys, plan, &b.s, window - 1);
+    } else {
+        for j in 0..window {
+            kick_ended_step::<S, U, N, L>(sys, c, b, rate, |l, g| {
+                flag_sign_change(&mut previous[l], &mut changed[l], 1 << j, g)
+            });
         }
     }
 }
@@ -1082,6 +1154,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
 ) -> bool {
     let mut parked = false;
     let mut done = 0;
+    let in_pass = watched_in_pass::<S, N>(stepper, plan, bs.monitor.is_some());
     while done < chunk {
         let window = WINDOW.min(chunk - done);
         let at = first_step + done;
@@ -1094,18 +1167,31 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             watch.start.monitor = bs.monitor.as_deref().copied();
         }
         watch.changed = [0; L];
-        for j in 0..window {
-            run_steps::<S, U, N, L>(
+        match in_pass {
+            Some(c) => steps_watched_in_pass::<S, U, N, L>(
                 sys,
-                stepper,
+                plan,
+                c,
                 &mut bs.block,
                 rate,
-                bs.monitor.as_deref_mut(),
-                1,
-            );
-            let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
-            let s = &reported.as_ref().unwrap_or(&bs.block).s;
-            watch.observe(sys, plan, s, j);
+                watch,
+                window,
+            ),
+            None => {
+                for j in 0..window {
+                    run_steps::<S, U, N, L>(
+                        sys,
+                        stepper,
+                        &mut bs.block,
+                        rate,
+                        bs.monitor.as_deref_mut(),
+                        1,
+                    );
+                    let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
+                    let s = &reported.as_ref().unwrap_or(&bs.block).s;
+                    watch.observe(sys, plan, s, j);
+                }
+            }
         }
         done += window;
         if watch.changed[..bs.lanes].iter().fold(0, |any, &m| any | m) == 0 {
@@ -1483,6 +1569,46 @@ mod tests {
                         (b.event, b.t, &b.y),
                         "{method} orbit {i}"
                     );
+                }
+            }
+        }
+    }
+
+    /// The apsides watched inside the method's passes (unmonitored: `watched_in_pass`)
+    /// and by a pass of their own after each step (monitored) are the same events, bit
+    /// for bit, terminal ones and their stops included, plain and compensated.
+    #[test]
+    fn apsides_watched_in_the_passes_are_those_watched_after_each_step() {
+        let spec = kepler();
+        // Orbits from pericentre (r·v = 0 at the start) and from other phases.
+        let mut y = orbits(41);
+        for (i, lane) in y.chunks_mut(6).enumerate().filter(|(i, _)| i % 3 == 1) {
+            let t = 0.37 * i as f64;
+            let (c, s) = (t.cos(), t.sin());
+            let (x0, z, vy) = (lane[0], lane[2], lane[4]);
+            lane[..5].copy_from_slice(&[x0 * c, x0 * s, z, -vy * s, vy * c]);
+        }
+        let dt = std::f64::consts::TAU / 1000.0;
+        for method in ["leapfrog", "yoshida4", "blanesmoan6"] {
+            for compensated in [false, true] {
+                for terminal in [false, true] {
+                    let watched = |monitor: bool| {
+                        let mut e = spec.engine(method, dt, compensated, monitor, &y).unwrap();
+                        e.set_events(apsides(&spec, terminal), None, verbatim_components(&spec))
+                            .unwrap();
+                        let mut found = Vec::new();
+                        for steps in [3, 1500, 1, 2001] {
+                            e.advance(Advance::steps(steps)).unwrap();
+                            found.extend(records(e.take_events()));
+                        }
+                        let mut out = vec![0.0; y.len()];
+                        e.states(&mut out);
+                        (out, found, e.statuses().unwrap())
+                    };
+                    let (in_pass, after) = (watched(false), watched(true));
+                    let what = format!("{method}, compensated {compensated}, terminal {terminal}");
+                    assert!(in_pass.1.len() >= 41, "{what}: {} events", in_pass.1.len());
+                    assert_eq!(in_pass, after, "{what}");
                 }
             }
         }

@@ -56,6 +56,17 @@ impl ScaledSplitting {
         }
     }
 
+    /// Whether each step starts and ends with a kick and no kick uses a force gradient:
+    /// the shape whose passes each end in a force evaluation (`kick_ended_step`).
+    pub fn kicks_at_ends(&self) -> bool {
+        self.gradients.is_empty() && !self.drift_ends
+    }
+
+    /// Whether it is the leapfrog: kicks at the ends and one force evaluation a step.
+    pub fn is_leapfrog(&self) -> bool {
+        self.drifts.len() == 1 && self.kicks_at_ends()
+    }
+
     /// `fraction(theta)` written into `out`, a clone of this splitting: the same
     /// coefficients, with no allocation (the event root finder takes many sub-steps).
     pub fn fraction_into(&self, theta: f64, out: &mut Self) {
@@ -81,24 +92,10 @@ pub fn splitting_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L
     b: &mut Block<N, L>,
     rate: &mut [Lanes<L>; N],
 ) {
-    let m = c.drifts.len();
-    if c.gradients.is_empty() && !c.drift_ends {
-        // kick drift rate | kick drift rate | … | kick drift rate kick: one pass over the
-        // lanes per force evaluation where the system fuses it, so that the additions
-        // (four per update when compensated) overlap the square root and the division.
-        for i in 0..m - 1 {
-            sys.kick_drift_rate::<U, L>(b, rate, None, c.kicks[i], c.drifts[i], None);
-        }
-        sys.kick_drift_rate::<U, L>(
-            b,
-            rate,
-            None,
-            c.kicks[m - 1],
-            c.drifts[m - 1],
-            Some(c.kicks[m]),
-        );
-        return;
+    if c.kicks_at_ends() {
+        return kick_ended_step::<S, U, N, L>(sys, c, b, rate, |_, _| {});
     }
+    let m = c.drifts.len();
     // kick drift | rate kick drift | … | rate kick, a force-gradient kick computing its
     // gradient with its rate; a step that starts with a drift carries no rate in.
     if c.drift_ends {
@@ -117,6 +114,61 @@ pub fn splitting_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L
     if !c.drift_ends {
         sys.rate_kick_drift::<U, L>(b, rate, c.kicks[m], None);
     }
+}
+
+/// One step of a splitting with kicks at its ends and no force gradient
+/// (`kicks_at_ends`): kick drift rate | kick drift rate | … | kick drift rate kick, one
+/// pass over the lanes per force evaluation where the system fuses it, so that the
+/// additions (four per update when compensated) overlap the square root and the division.
+/// `seen(lane, r·v)` gets each lane's radial motion at the step's end inside the last
+/// pass, where the system sees it (`SEES_RADIAL_MOTION`).
+#[inline(always)]
+pub fn kick_ended_step<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    c: &ScaledSplitting,
+    b: &mut Block<N, L>,
+    rate: &mut [Lanes<L>; N],
+    seen: impl FnMut(usize, f64),
+) {
+    let m = c.drifts.len();
+    for i in 0..m - 1 {
+        sys.kick_drift_rate::<U, L>(b, rate, None, c.kicks[i], c.drifts[i], None);
+    }
+    sys.kick_drift_rate_seen::<U, L>(
+        b,
+        rate,
+        None,
+        c.kicks[m - 1],
+        c.drifts[m - 1],
+        Some(c.kicks[m]),
+        seen,
+    );
+}
+
+/// `steps` ≥ 1 leapfrog steps, each step's closing kick carried into the next step's
+/// pass (the same operations on every value, in the same order), so that a pass ends at
+/// its force evaluation and a system can pipeline it over the lanes (Kepler: plain
+/// 2.5-2.9 -> 2.25-2.3 ns per orbit-step, compensated 3.98 -> 3.65-3.75). `seen(j, lane,
+/// r·v)` gets the radial motion at the end of step j < `steps` − 1 inside the pass that
+/// carries its closing kick, where the system sees it (`SEES_RADIAL_MOTION`); the last
+/// step's end is the block's state on return.
+#[inline(always)]
+pub fn carried_leapfrog<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    c: &ScaledSplitting,
+    b: &mut Block<N, L>,
+    rate: &mut [Lanes<L>; N],
+    steps: u64,
+    mut seen: impl FnMut(u64, usize, f64),
+) {
+    let (h_kick, h_drift, h_last) = (c.kicks[0], c.drifts[0], c.kicks[1]);
+    sys.kick_drift_rate::<U, L>(b, rate, None, h_kick, h_drift, None);
+    for j in 1..steps {
+        sys.kick_drift_rate_seen::<U, L>(b, rate, Some(h_last), h_kick, h_drift, None, |l, g| {
+            seen(j - 1, l, g)
+        });
+    }
+    apply_kick::<S, U, N, L>(b, rate, h_last);
 }
 
 /// `steps` steps of a splitting. A lone state (a block of one lane) is copied into a
@@ -138,7 +190,7 @@ pub fn splitting_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const 
             closest: [b.closest[0]],
         };
         let mut r: [Lanes<1>; N] = std::array::from_fn(|k| [rate[k][0]]);
-        if c.drifts.len() == 1 && c.gradients.is_empty() && !c.drift_ends {
+        if c.is_leapfrog() {
             // One force evaluation a step (leapfrog): `splitting_step`'s one stage, with
             // its coefficients and shape checks out of the loop, where they lengthened the
             // chain from step to step (Kepler: 21.9 ns a step before, 19.2-19.7 after).
@@ -162,18 +214,9 @@ pub fn splitting_steps<S: SplitHamiltonian<N>, U: Update, const N: usize, const 
             (b.s[k][0], b.comp[k][0], rate[k][0]) = (local.s[k][0], local.comp[k][0], r[k][0]);
         }
         b.closest[0] = local.closest[0];
-    } else if c.drifts.len() == 1 && c.gradients.is_empty() && !c.drift_ends && steps > 0 {
-        // Leapfrog: each step's closing kick carried into the next step's pass (the same
-        // operations on every value, in the same order), so that a pass ends at its force
-        // evaluation and a system can pipeline it over the lanes (Kepler: plain 2.5-2.9
-        // -> 2.25-2.3 ns per orbit-step, compensated 3.98 -> 3.65-3.75). Yoshida's
-        // three passes ran slower so (plain 6.1-6.5 -> 7.9-11.8 ns).
-        let (h_kick, h_drift, h_last) = (c.kicks[0], c.drifts[0], c.kicks[1]);
-        sys.kick_drift_rate::<U, L>(b, rate, None, h_kick, h_drift, None);
-        for _ in 1..steps {
-            sys.kick_drift_rate::<U, L>(b, rate, Some(h_last), h_kick, h_drift, None);
-        }
-        apply_kick::<S, U, N, L>(b, rate, h_last);
+    } else if c.is_leapfrog() && steps > 0 {
+        // Yoshida's three passes ran slower carried (plain 6.1-6.5 -> 7.9-11.8 ns).
+        carried_leapfrog::<S, U, N, L>(sys, c, b, rate, steps, |_, _, _| {});
     } else {
         for _ in 0..steps {
             splitting_step::<S, U, N, L>(sys, c, b, rate);

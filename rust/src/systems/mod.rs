@@ -149,6 +149,31 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
         }
     }
 
+    /// Whether `kick_drift_rate_seen` hands over the radial motion r·v of `[x, y, z, vx,
+    /// vy, vz]` (slots 0–5) inside its pass; where false it never calls `seen`.
+    const SEES_RADIAL_MOTION: bool = false;
+
+    /// `kick_drift_rate`, handing `seen(lane, r·v)` each lane's radial motion at the end
+    /// of a step while the pass has that state in registers: after the carried kick
+    /// `h_first` (the previous step's end) when given, else after the closing kick
+    /// `h_last` when given. It lets an event watch read no array again; the value is
+    /// `EventFunction::RadialMotion`'s, bit for bit. Only called where
+    /// `SEES_RADIAL_MOTION` is true.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn kick_drift_rate_seen<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<N, L>,
+        rate: &mut [Lanes<L>; N],
+        h_first: Option<f64>,
+        h_kick: f64,
+        h_drift: f64,
+        h_last: Option<f64>,
+        _seen: impl FnMut(usize, f64),
+    ) {
+        self.kick_drift_rate::<U, L>(b, rate, h_first, h_kick, h_drift, h_last);
+    }
+
     /// Whether `force_gradient` is implemented, so that the force-gradient methods apply.
     const FORCE_GRADIENT: bool = false;
 

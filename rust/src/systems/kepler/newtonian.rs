@@ -72,9 +72,29 @@ impl SplitHamiltonian<6> for Kepler {
         h_drift: f64,
         h_last: Option<f64>,
     ) {
+        self.kick_drift_rate_seen::<U, L>(b, rate, h_first, h_kick, h_drift, h_last, |_, _| {});
+    }
+
+    const SEES_RADIAL_MOTION: bool = true;
+
+    #[inline(always)]
+    fn kick_drift_rate_seen<U: Update, const L: usize>(
+        &self,
+        b: &mut Block<6, L>,
+        rate: &mut [Lanes<L>; 6],
+        h_first: Option<f64>,
+        h_kick: f64,
+        h_drift: f64,
+        h_last: Option<f64>,
+        mut seen: impl FnMut(usize, f64),
+    ) {
         if let Some(h_first) = h_first {
+            debug_assert!(
+                h_last.is_none(),
+                "a carried kick and a closing one in one pass"
+            );
             return kick_kick_drift_rate_pipelined::<U, L>(
-                self.gm, b, rate, h_first, h_kick, h_drift,
+                self.gm, b, rate, h_first, h_kick, h_drift, seen,
             );
         }
         let (r, v) = b.s.split_at_mut(3);
@@ -95,6 +115,7 @@ impl SplitHamiltonian<6> for Kepler {
                 for i in 0..3 {
                     U::add(&mut v[i][l], &mut cv[i][l], h * rate[3 + i][l]);
                 }
+                seen(l, radial_motion(r, v, l));
             }
         }
     }
@@ -237,6 +258,7 @@ fn kick_kick_drift_rate_pipelined<U: Update, const L: usize>(
     h_first: f64,
     h_kick: f64,
     h_drift: f64,
+    mut seen: impl FnMut(usize, f64),
 ) {
     let lag = if L >= 2 * FORCE_LAG { FORCE_LAG } else { L };
     let Block { s, comp, closest } = b;
@@ -245,10 +267,10 @@ fn kick_kick_drift_rate_pipelined<U: Update, const L: usize>(
     let mut r2 = [0.0; L];
     let h = (h_first, h_kick, h_drift);
     for l in 0..lag {
-        lane_kicks_drift::<U, L>(r, v, cr, cv, rate, &mut r2, l, h);
+        lane_kicks_drift::<U, L>(r, v, cr, cv, rate, &mut r2, l, h, &mut seen);
     }
     for l in lag..L {
-        lane_kicks_drift::<U, L>(r, v, cr, cv, rate, &mut r2, l, h);
+        lane_kicks_drift::<U, L>(r, v, cr, cv, rate, &mut r2, l, h, &mut seen);
         lane_force(gm, r, closest, rate, r2[l - lag], l - lag);
     }
     for l in L - lag..L {
@@ -256,7 +278,8 @@ fn kick_kick_drift_rate_pipelined<U: Update, const L: usize>(
     }
 }
 
-/// Lane `l`'s kicks `h.0` and `h.1` at the cached rate, its drift `h.2`, and its new r².
+/// Lane `l`'s kicks `h.0` and `h.1` at the cached rate, its drift `h.2`, and its new r²;
+/// its radial motion between the two kicks (the previous step's end) to `seen`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn lane_kicks_drift<U: Update, const L: usize>(
@@ -268,13 +291,25 @@ fn lane_kicks_drift<U: Update, const L: usize>(
     r2: &mut [f64; L],
     l: usize,
     (h_first, h_kick, h_drift): (f64, f64, f64),
+    seen: &mut impl FnMut(usize, f64),
 ) {
+    // Each component's operations in the order of the sub-flows; the components do not
+    // depend on one another, so all three first kicks can come before the watch.
     for i in 0..3 {
         U::add(&mut v[i][l], &mut cv[i][l], h_first * rate[3 + i][l]);
+    }
+    seen(l, radial_motion(r, v, l));
+    for i in 0..3 {
         U::add(&mut v[i][l], &mut cv[i][l], h_kick * rate[3 + i][l]);
         U::add(&mut r[i][l], &mut cr[i][l], h_drift * v[i][l]);
     }
     r2[l] = lane_r2(r, l);
+}
+
+/// r·v of lane `l`, in `EventFunction::RadialMotion`'s order of operations.
+#[inline(always)]
+fn radial_motion<const L: usize>(r: &[Lanes<L>], v: &[Lanes<L>], l: usize) -> f64 {
+    r[0][l] * v[0][l] + r[1][l] * v[1][l] + r[2][l] * v[2][l]
 }
 
 /// Lane `l`'s kick rate from its r², into `rate`.
