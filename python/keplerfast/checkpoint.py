@@ -313,8 +313,8 @@ def _describe(sim: "Simulation") -> tuple[dict[str, Any], dict[str, np.ndarray]]
     # ones, also for stopped orbits), then `restore` puts back every bit of its state.
     arrays = {"states": sim.state.reshape(-1, sim.system.dim), "snapshot": sim._engine.snapshot()}
     if sim._setup.events:
-        # The events met so far: the engine holds none between calls.
-        found = sim.events
+        # The events met so far (the snapshot holds none: they are taken from the engine).
+        found = sim._events()
         arrays.update(
             {"events_orbit": found.orbit, "events_event": found.event, "events_t": found.t, "events_y": found.y}
         )

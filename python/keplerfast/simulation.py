@@ -170,13 +170,31 @@ class Simulation:
             if "borrow" not in str(exc):
                 raise
             raise _busy() from exc
+
+    def _take_events(self) -> None:
+        """Moves the events the engine met since the last take into `_found`. The engine
+        keeps them across its calls until then, so that a run's events come out in one
+        take, already by orbit: nothing to merge or sort."""
         if self._setup.events:
-            self._found.append(self._engine.take_events())
+            part = self._engine.take_events()
+            if len(part[2]):
+                self._found.append(part)
+
+    def _events(self) -> Events:
+        """`events`, for a caller that holds the engine (or knows nobody steps it)."""
+        self._take_events()
+        return gather(self._found, self._setup.events, self.batch_shape, self.system.dim, self.system)
 
     @property
     def events(self) -> Events:
         """The events met so far (of the `events=` given), a `kf.Events`."""
-        return gather(self._found, self._setup.events, self.batch_shape, self.system.dim, self.system)
+        # While another thread steps the engine, those met up to its last take.
+        if not self._stepping.acquire(blocking=False):
+            return gather(self._found, self._setup.events, self.batch_shape, self.system.dim, self.system)
+        try:
+            return self._events()
+        finally:
+            self._stepping.release()
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Writes a checkpoint to `path` atomically (see `keplerfast.checkpoint`)."""

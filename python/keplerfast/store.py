@@ -277,6 +277,7 @@ class Writer:
         them, so that memory holds none between engine calls)."""
         if not sim._setup.events:
             return
+        sim._take_events()
         parts, sim._found = sim._found, []
         parts = [p for p in parts if len(p[2])]
         if not parts:
