@@ -1203,28 +1203,25 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             if mask == 0 || !bs.running(lane) {
                 continue;
             }
-            let start = if done == window {
+            // The first window starts at the chunk's start copy; a plain update leaves
+            // the compensation terms as they were.
+            let (s, comp, monitor) = if done == window {
                 let b = &chunk_start.block;
-                Start {
-                    step: at,
-                    state: b.lane(lane),
-                    comp: b.lane_comp(lane),
-                    monitor: chunk_start.monitor.as_deref().map(|m| m.lane(lane)),
-                }
+                (&b.s, &b.comp, chunk_start.monitor.as_deref())
             } else {
                 let w = &watch.start;
-                // A plain update leaves the compensation terms as they were.
                 let comp = if U::COMPENSATED {
                     &w.comp
                 } else {
                     &bs.block.comp
                 };
-                Start {
-                    step: at,
-                    state: std::array::from_fn(|k| w.s[k][lane]),
-                    comp: std::array::from_fn(|k| comp[k][lane]),
-                    monitor: w.monitor.as_ref().map(|m| m.lane(lane)),
-                }
+                (&w.s, comp, w.monitor.as_ref())
+            };
+            let start = Start {
+                step: at,
+                state: std::array::from_fn(|k| s[k][lane]),
+                comp: std::array::from_fn(|k| comp[k][lane]),
+                monitor: monitor.map(|m| m.lane(lane)),
             };
             let Some(event_stop) = replay_lane::<S, U, N>(
                 sys,
