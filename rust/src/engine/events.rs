@@ -534,6 +534,13 @@ fn lane_rates<const N: usize, const L: usize>(
     std::array::from_fn(|l| plan.dt * f.rate_with(|i| s[i][l], |i| ds[i][l]))
 }
 
+/// Whether a function went from `g0` to `g1` through zero: from one sign to zero or the
+/// other sign (a zero at the start is the previous step's crossing).
+#[inline(always)]
+fn sign_changed(g0: f64, g1: f64) -> bool {
+    (g0 < 0.0 && g1 >= 0.0) || (g0 > 0.0 && g1 <= 0.0)
+}
+
 /// Whether the cubic Hermite curve through values `a`, `b` (of one sign) and θ-rates
 /// `m0`, `m1` at a step's ends may take the other sign inside it: one of its inner
 /// Bernstein coefficients has it (the curve lies in their convex hull). Cheap, so the
@@ -577,17 +584,17 @@ impl<const N: usize, const L: usize> Watch<N, L> {
         })
     }
 
-    /// Records the changes of sign in step `j` of the window (the block now holds the
-    /// states after it, `s` as reported).
+    /// Records the changes of sign since the last look as `bit` of each lane's mask (the
+    /// window's steps since then: one step's, or all of a window's looked at once; the
+    /// block now holds the states after them, `s` as reported).
     #[inline(always)]
     fn observe<S: SplitHamiltonian<N>>(
         &mut self,
         sys: &S,
         plan: &EventPlan,
         s: &[Lanes<L>; N],
-        j: u64,
+        bit: u64,
     ) {
-        let bit = 1u64 << j;
         let ds = plan.watches_grazing().then(|| {
             let mut ds = [[0.0; L]; N];
             sys.derivative(s, &mut ds);
@@ -671,6 +678,35 @@ fn watched_in_pass<'a, S: SplitHamiltonian<N>, const N: usize>(
     }
 }
 
+/// Whether a window's steps can be watched by one look at its end: the plan watches a
+/// Kepler orbit's apsides alone, and no running lane can meet two within a window (its
+/// apsides are at least `SPARSE_APSIDES` windows apart). A lane's r·v changes sign at
+/// most once in the window then, so the signs at its ends show whether it did, and the
+/// replay finds the step. The same events as a look after every step, with no look at
+/// all inside the window: the method's passes run as they run without events.
+fn apsides_sparse<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+    sys: &S,
+    plan: &EventPlan,
+    bs: &BlockState<N, L>,
+) -> bool {
+    #[cfg(test)]
+    if tests::LOOK_EVERY_STEP.load(std::sync::atomic::Ordering::Relaxed) {
+        return false;
+    }
+    let least = SPARSE_APSIDES * WINDOW as f64 * plan.dt.abs();
+    plan.verbatim >= 6
+        && !plan.watches_grazing()
+        && plan.functions == [RADIAL_MOTION_OF_SLOTS_0_TO_5]
+        && (0..bs.lanes)
+            .filter(|&l| bs.running(l))
+            .all(|l| sys.apsis_spacing(&bs.block.lane(l)) >= least)
+}
+
+/// Windows between two apsides, at least, for `apsides_sparse`: a margin of two over one
+/// window, for the method's orbit, whose period is not exactly its energy's (at dt = P/32,
+/// the coarsest this allows, a leapfrog orbit's is within a few percent of it).
+const SPARSE_APSIDES: f64 = 2.0;
+
 /// `window` steps of the splitting `c` (see `watched_in_pass`), their changes of sign
 /// recorded in `watch` as `Watch::observe` records them, bit for bit.
 #[inline(always)]
@@ -689,7 +725,7 @@ fn steps_watched_in_pass<S: SplitHamiltonian<N>, U: Update, const N: usize, cons
             flag_sign_change(&mut previous[l], &mut changed[l], 1 << j, g)
         });
         // The window's last step ends with its closing kick, after the passes.
-        watch.observe(sys, plan, &b.s, window - 1);
+        watch.observe(sys, plan, &b.s, 1 << (window - 1));
     } else {
         for j in 0..window {
             kick_ended_step::<S, U, N, L>(sys, c, b, rate, |l, g| {
@@ -1028,7 +1064,7 @@ fn crossings_in_step<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     (m0, m1): (f64, f64),
 ) -> [Option<Crossing<N>>; 2] {
     let f = &plan.functions[k];
-    let changed = (g0 < 0.0 && g1 >= 0.0) || (g0 > 0.0 && g1 <= 0.0);
+    let changed = sign_changed(g0, g1);
     let grazing = plan.grazing[k] && may_graze(g0, m0, g1, m1);
     if !changed && !grazing {
         return [None, None];
@@ -1155,6 +1191,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
     let mut parked = false;
     let mut done = 0;
     let in_pass = watched_in_pass::<S, N>(stepper, plan, bs.monitor.is_some());
+    let sparse = apsides_sparse(sys, plan, bs);
     while done < chunk {
         let window = WINDOW.min(chunk - done);
         let at = first_step + done;
@@ -1168,6 +1205,19 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
         }
         watch.changed = [0; L];
         match in_pass {
+            _ if sparse => {
+                run_steps::<S, U, N, L>(
+                    sys,
+                    stepper,
+                    &mut bs.block,
+                    rate,
+                    bs.monitor.as_deref_mut(),
+                    window,
+                );
+                let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
+                let s = &reported.as_ref().unwrap_or(&bs.block).s;
+                watch.observe(sys, plan, s, (1 << window) - 1);
+            }
             Some(c) => steps_watched_in_pass::<S, U, N, L>(
                 sys,
                 plan,
@@ -1189,7 +1239,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
                     );
                     let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
                     let s = &reported.as_ref().unwrap_or(&bs.block).s;
-                    watch.observe(sys, plan, s, j);
+                    watch.observe(sys, plan, s, 1 << j);
                 }
             }
         }
@@ -1229,6 +1279,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
                 plan,
                 &start,
                 (lane, mask),
+                sparse,
                 pending,
                 &mut watch.scratch,
             ) else {
@@ -1274,8 +1325,9 @@ struct Start<const N: usize> {
 }
 
 /// Replays one flagged lane from `start` through the steps set in `changed` (bit j:
-/// the step after `start.step + j` steps), records its events in `found`, and returns
-/// its stop at its first terminal event. The steps in between are taken without a look
+/// the step after `start.step + j` steps; up to the first that changes sign when
+/// `one_change`, each function changing at most once), records its events in `found`,
+/// and returns its stop at its first terminal event. The steps in between are taken without a look
 /// at the event functions: each lane's arithmetic is the same alone and in its block.
 fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     sys: &S,
@@ -1283,6 +1335,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     plan: &EventPlan,
     start: &Start<N>,
     (lane, mut changed): (usize, u64),
+    one_change: bool,
     found: &mut Vec<Found<N>>,
     scratch: &mut Scratch<N>,
 ) -> Option<Stop<N>> {
@@ -1302,6 +1355,9 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     // Events are found on the states as reported (a processed method's corrected ones).
     let reported = |b: &Block<N, 1>| stepper.reported::<S, U, N, 1>(sys, b).unwrap_or(*b);
     let mut replayed = 0;
+    // The state after the last replayed step as reported, its values in `g_end` and
+    // `m_end`: the next step's start when it follows at once.
+    let mut last: Option<Block<N, 1>> = None;
     while changed != 0 {
         let j = u64::from(changed.trailing_zeros());
         changed &= changed - 1;
@@ -1314,16 +1370,35 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
                 monitor.as_mut(),
                 j - replayed,
             );
+            last = None;
         }
-        let before = reported(&b);
-        plan.values(sys, &before.lane(0), g_start);
-        plan.rates(sys, &before.lane(0), m_start);
+        let before = match last {
+            Some(at) => {
+                std::mem::swap(g_start, g_end);
+                std::mem::swap(m_start, m_end);
+                at
+            }
+            None => {
+                let at = reported(&b);
+                plan.values(sys, &at.lane(0), g_start);
+                plan.rates(sys, &at.lane(0), m_start);
+                at
+            }
+        };
         let (before_monitor, before_rate) = (monitor, rate);
         run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, monitor.as_mut(), 1);
         replayed = j + 1;
         let after = reported(&b);
         plan.values(sys, &after.lane(0), g_end);
         plan.rates(sys, &after.lane(0), m_end);
+        last = Some(after);
+        let may_cross = (0..plan.functions.len()).any(|k| {
+            let (g0, g1) = (g_start[k], g_end[k]);
+            sign_changed(g0, g1) || (plan.grazing[k] && may_graze(g0, m_start[k], g1, m_end[k]))
+        });
+        if !may_cross {
+            continue;
+        }
         located.clear();
         located.resize(plan.functions.len(), None);
         hits.clear();
@@ -1347,6 +1422,10 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
                     hits.push((c.theta, e, c.at));
                 }
             }
+        }
+        if one_change && located.iter().flatten().any(|c| c[0].is_some()) {
+            // The window's one change of sign: its later steps change none.
+            changed = 0;
         }
         hits.sort_by(|x, y| x.0.total_cmp(&y.0));
         for &(theta, event, at) in hits.iter() {
@@ -1423,6 +1502,7 @@ mod tests {
     use super::*;
     use crate::engine::Advance;
     use std::cell::Cell;
+    use std::sync::atomic::{AtomicBool, Ordering};
 
     /// One exported event, for comparisons.
     #[derive(Clone, Debug, PartialEq)]
@@ -1449,6 +1529,11 @@ mod tests {
         /// Sub-steps the locator took on this thread.
         pub(super) static SUBSTEPS: Cell<usize> = const { Cell::new(0) };
     }
+
+    /// Whether engines look at the apsides after every step, never at a window's end
+    /// only (`apsides_sparse`). Global, for the pool's threads: the tests that set it
+    /// check that it changes nothing, so the others' results stay as they are.
+    pub(super) static LOOK_EVERY_STEP: AtomicBool = AtomicBool::new(false);
 
     /// The locator's cost per event, in sub-steps of the method: a lone orbit (run on
     /// the calling thread) at dt = P/1000, like the cost benchmark's.
@@ -1571,11 +1656,12 @@ mod tests {
         }
     }
 
-    /// The apsides watched inside the method's passes (unmonitored: `watched_in_pass`)
-    /// and by a pass of their own after each step (monitored) are the same events, bit
-    /// for bit, terminal ones and their stops included, plain and compensated.
+    /// The apsides looked at once a window (`apsides_sparse`), inside the method's passes
+    /// at every step (unmonitored: `watched_in_pass`) and by a pass of their own after
+    /// every step (monitored) are the same events, bit for bit, terminal ones and their
+    /// stops included, plain and compensated, in any chunking of the run.
     #[test]
-    fn apsides_watched_in_the_passes_are_those_watched_after_each_step() {
+    fn apsides_seen_once_a_window_in_the_passes_or_after_each_step_are_the_same() {
         let spec = kepler();
         // Orbits from pericentre (r·v = 0 at the start) and from other phases.
         let mut y = orbits(41);
@@ -1589,23 +1675,41 @@ mod tests {
         for method in ["leapfrog", "yoshida4", "blanesmoan6"] {
             for compensated in [false, true] {
                 for terminal in [false, true] {
-                    let watched = |monitor: bool| {
+                    let watched = |monitor: bool, every_step: bool, calls: &[u64]| {
+                        LOOK_EVERY_STEP.store(every_step, Ordering::Relaxed);
                         let mut e = spec.engine(method, dt, compensated, monitor, &y).unwrap();
                         e.set_events(apsides(&spec, terminal), None, verbatim_components(&spec))
                             .unwrap();
                         let mut found = Vec::new();
-                        for steps in [3, 1500, 1, 2001] {
+                        for &steps in calls {
                             e.advance(Advance::steps(steps)).unwrap();
                             found.extend(records(e.take_events()));
                         }
+                        LOOK_EVERY_STEP.store(false, Ordering::Relaxed);
+                        found.sort_by_key(|r| r.orbit);
                         let mut out = vec![0.0; y.len()];
                         e.states(&mut out);
                         (out, found, e.statuses().unwrap())
                     };
-                    let (in_pass, after) = (watched(false), watched(true));
                     let what = format!("{method}, compensated {compensated}, terminal {terminal}");
-                    assert!(in_pass.1.len() >= 41, "{what}: {} events", in_pass.1.len());
-                    assert_eq!(in_pass, after, "{what}");
+                    let once_a_window = watched(false, false, &[3, 1500, 1, 2001]);
+                    assert!(
+                        once_a_window.1.len() >= 41,
+                        "{what}: {} events",
+                        once_a_window.1.len()
+                    );
+                    for (monitor, every_step, calls) in [
+                        (false, true, &[3, 1500, 1, 2001][..]),
+                        (true, true, &[3, 1500, 1, 2001]),
+                        (true, false, &[3505]),
+                        (false, false, &[700, 5, 2800]),
+                    ] {
+                        assert_eq!(
+                            once_a_window,
+                            watched(monitor, every_step, calls),
+                            "{what}: monitor {monitor}, every step {every_step}, calls {calls:?}"
+                        );
+                    }
                 }
             }
         }

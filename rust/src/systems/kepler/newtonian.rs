@@ -239,6 +239,19 @@ impl SplitHamiltonian<6> for Kepler {
     fn fault(&self, s: &[f64; 6], closest: f64) -> Option<Fault> {
         self.0.fault(s, closest)
     }
+
+    /// Pericentre to apocentre is half a period, P/2 = π √(a³/GM) with a = −GM/(2E).
+    fn apsis_spacing(&self, s: &[f64; 6]) -> f64 {
+        let [e] = self.energy(&std::array::from_fn(|k| [s[k]]));
+        if !e.is_finite() {
+            0.0
+        } else if e >= 0.0 {
+            f64::INFINITY
+        } else {
+            let a = -self.gm / (2.0 * e);
+            std::f64::consts::PI * (a * a * a / self.gm).sqrt()
+        }
+    }
 }
 
 /// Lanes the force evaluation of `kick_kick_drift_rate_pipelined` trails its updates by.
