@@ -364,6 +364,16 @@ impl EventPlan {
         self.grazing.iter().any(|&g| g)
     }
 
+    /// Whether the plan watches a Kepler orbit's apsides alone: r·v of the internal
+    /// slots 0 to 5, which they hold verbatim, with no grazing passes. A system's own
+    /// passes can watch that function (`watched_in_pass`), and its sign changes are half
+    /// a period apart (`apsides_sparse`).
+    fn watches_apsides_alone(&self) -> bool {
+        self.verbatim >= 6
+            && !self.watches_grazing()
+            && self.functions == [RADIAL_MOTION_OF_SLOTS_0_TO_5]
+    }
+
     /// Each function's θ-rate (dt × its time derivative) at one lane's internal state,
     /// into `out`, for the functions watched for grazing passes (0 for the others).
     fn rates<S: SplitHamiltonian<N>, const N: usize>(
@@ -612,9 +622,7 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                     let (m1, m0) = (lane_rates(plan, k, s, ds), &mut self.rates[k]);
                     for l in 0..L {
                         let (a, b) = (previous[l], now[l]);
-                        let changed = (a < 0.0 && b >= 0.0)
-                            || (a > 0.0 && b <= 0.0)
-                            || may_graze(a, m0[l], b, m1[l]);
+                        let changed = sign_changed(a, b) || may_graze(a, m0[l], b, m1[l]);
                         self.changed[l] |= if changed { bit } else { 0 };
                     }
                     *m0 = m1;
@@ -668,9 +676,7 @@ fn watched_in_pass<'a, S: SplitHamiltonian<N>, const N: usize>(
                 && !monitored
                 && c.processor.is_none()
                 && c.kicks_at_ends()
-                && plan.verbatim >= 6
-                && !plan.watches_grazing()
-                && plan.functions == [RADIAL_MOTION_OF_SLOTS_0_TO_5] =>
+                && plan.watches_apsides_alone() =>
         {
             Some(c)
         }
@@ -694,9 +700,7 @@ fn apsides_sparse<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
         return false;
     }
     let least = SPARSE_APSIDES * WINDOW as f64 * plan.dt.abs();
-    plan.verbatim >= 6
-        && !plan.watches_grazing()
-        && plan.functions == [RADIAL_MOTION_OF_SLOTS_0_TO_5]
+    plan.watches_apsides_alone()
         && (0..bs.lanes)
             .filter(|&l| bs.running(l))
             .all(|l| sys.apsis_spacing(&bs.block.lane(l)) >= least)
@@ -1166,6 +1170,13 @@ fn crossings_in_step<S: SplitHamiltonian<N>, U: Update, const N: usize>(
 /// half again a plain leapfrog step.
 const WINDOW: u64 = 8;
 
+/// Steps of a window looked at once (`apsides_sparse`), except the leapfrog's: a replay
+/// goes back half as far as from `WINDOW`'s, and a window's end costs one look at r·v
+/// and a copy of the block (the leapfrog's windows are `WINDOW` long: each also ends in
+/// a closing kick of its own). yoshida4's events, both apsides at dt = P/1000: 3.06 ns
+/// per orbit-step at 8, 2.72 at 4, 3.31 at 2; the leapfrog's 2.35 at 8, 2.41 at 4.
+const SPARSE_WINDOW: u64 = 4;
+
 /// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
 /// `first_step` steps) in windows of `WINDOW`, watching the event functions after each
 /// step, then replays alone each lane whose functions changed sign in the window, from
@@ -1192,8 +1203,12 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
     let mut done = 0;
     let in_pass = watched_in_pass::<S, N>(stepper, plan, bs.monitor.is_some());
     let sparse = apsides_sparse(sys, plan, bs);
+    let full_window = match stepper {
+        Stepper::Splitting(c) if sparse && !c.is_leapfrog() => SPARSE_WINDOW,
+        _ => WINDOW,
+    };
     while done < chunk {
-        let window = WINDOW.min(chunk - done);
+        let window = full_window.min(chunk - done);
         let at = first_step + done;
         // The chunk's start copy serves the first window.
         if done > 0 {
