@@ -1219,26 +1219,20 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             watch.start.monitor = bs.monitor.as_deref().copied();
         }
         watch.changed = [0; L];
-        // `steps` steps as without events, then one look at their end, recorded as `bit`.
-        let run_then_look = |bs: &mut BlockState<N, L>,
-                             rate: &mut [Lanes<L>; N],
-                             watch: &mut Watch<N, L>,
-                             steps: u64,
-                             bit: u64| {
-            run_steps::<S, U, N, L>(
-                sys,
-                stepper,
-                &mut bs.block,
-                rate,
-                bs.monitor.as_deref_mut(),
-                steps,
-            );
-            let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
-            let s = &reported.as_ref().unwrap_or(&bs.block).s;
-            watch.observe(sys, plan, s, bit);
-        };
         match in_pass {
-            _ if sparse => run_then_look(bs, rate, watch, window, (1 << window) - 1),
+            _ if sparse => {
+                run_steps::<S, U, N, L>(
+                    sys,
+                    stepper,
+                    &mut bs.block,
+                    rate,
+                    bs.monitor.as_deref_mut(),
+                    window,
+                );
+                let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
+                let s = &reported.as_ref().unwrap_or(&bs.block).s;
+                watch.observe(sys, plan, s, (1 << window) - 1);
+            }
             Some(c) => steps_watched_in_pass::<S, U, N, L>(
                 sys,
                 plan,
@@ -1250,7 +1244,17 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             ),
             None => {
                 for j in 0..window {
-                    run_then_look(bs, rate, watch, 1, 1 << j);
+                    run_steps::<S, U, N, L>(
+                        sys,
+                        stepper,
+                        &mut bs.block,
+                        rate,
+                        bs.monitor.as_deref_mut(),
+                        1,
+                    );
+                    let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
+                    let s = &reported.as_ref().unwrap_or(&bs.block).s;
+                    watch.observe(sys, plan, s, 1 << j);
                 }
             }
         }
