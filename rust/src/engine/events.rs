@@ -1178,7 +1178,7 @@ const WINDOW: u64 = 8;
 const SPARSE_WINDOW: u64 = 4;
 
 /// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
-/// `first_step` steps) in windows of `WINDOW`, watching the event functions after each
+/// `first_step` steps) in windows of `WINDOW` (`SPARSE_WINDOW` where looked at once), watching the event functions after each
 /// step, then replays alone each lane whose functions changed sign in the window, from
 /// the window's start, locating its crossings in the steps that changed. Their events go
 /// to `pending`; a lane that meets a terminal event stops there (unless a fault came
