@@ -1219,6 +1219,9 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             watch.start.monitor = bs.monitor.as_deref().copied();
         }
         watch.changed = [0; L];
+        // Each lane's r·v at the window's start, from which a flagged lane's step of
+        // change is estimated (`band_of_change`).
+        let window_start_values = if sparse { watch.previous[0] } else { [0.0; L] };
         match in_pass {
             _ if sparse => {
                 run_steps::<S, U, N, L>(
@@ -1288,16 +1291,35 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
                 comp: std::array::from_fn(|k| comp[k][lane]),
                 monitor: monitor.map(|m| m.lane(lane)),
             };
-            let Some(event_stop) = replay_lane::<S, U, N>(
-                sys,
-                stepper,
-                plan,
-                &start,
-                (lane, mask),
-                sparse,
-                pending,
-                &mut watch.scratch,
-            ) else {
+            let mut replay = |mask| {
+                replay_lane::<S, U, N>(
+                    sys,
+                    stepper,
+                    plan,
+                    &start,
+                    (lane, mask),
+                    sparse,
+                    pending,
+                    &mut watch.scratch,
+                )
+            };
+            // Looked at once, the window's one change of sign is first looked for in the
+            // steps its values at the ends point to; the whole window only when it is
+            // not there (the replay is the same up to the step that changes).
+            let (g0, g1) = (window_start_values[lane], watch.previous[0][lane]);
+            let band = if sparse {
+                band_of_change(g0, g1, window)
+            } else {
+                None
+            };
+            let replayed = match band {
+                Some(band) => match replay(band) {
+                    Replayed::Unchanged => replay(mask),
+                    crossed => crossed,
+                },
+                None => replay(mask),
+            };
+            let Replayed::Crossed(Some(event_stop)) = replayed else {
                 continue;
             };
             // A fault earlier in the chunk (or in the event's own step) comes first.
@@ -1330,6 +1352,29 @@ pub fn drop_from<const N: usize>(pending: &mut Vec<Found<N>>, lane: usize, step:
     pending.retain(|f| f.lane != lane || f.step < step);
 }
 
+/// The steps of a window of `window` steps where a function going from `g0` at its
+/// start to `g1` at its end (of opposite signs) most likely changes sign, as a mask:
+/// the step its chord crosses zero in, and the neighbour nearer the crossing when that
+/// is within half a step of their boundary. None when the values give no estimate.
+fn band_of_change(g0: f64, g1: f64, window: u64) -> Option<u64> {
+    let at = window as f64 * g0 / (g0 - g1);
+    if !(at >= 0.0 && at <= window as f64) {
+        return None;
+    }
+    let last = window - 1;
+    let first = ((at - 0.5).floor().max(0.0) as u64).min(last);
+    let end = ((at + 0.5).floor().max(0.0) as u64).min(last);
+    Some((u64::MAX >> (63 - end)) & (u64::MAX << first))
+}
+
+/// What a lane's replay met.
+enum Replayed<const N: usize> {
+    /// No function changed sign in the steps looked at.
+    Unchanged,
+    /// Its events, recorded; its stop at the first terminal one.
+    Crossed(Option<Stop<N>>),
+}
+
 /// One lane before a step: its state after `step` steps.
 #[derive(Clone, Copy, Debug)]
 struct Start<const N: usize> {
@@ -1342,8 +1387,9 @@ struct Start<const N: usize> {
 /// Replays one flagged lane from `start` through the steps set in `changed` (bit j:
 /// the step after `start.step + j` steps; up to the first that changes sign when
 /// `one_change`, each function changing at most once), records its events in `found`,
-/// and returns its stop at its first terminal event. The steps in between are taken without a look
-/// at the event functions: each lane's arithmetic is the same alone and in its block.
+/// and returns whether a function changed sign in those steps, and its stop at its first
+/// terminal event. The steps in between are taken without a look at the event
+/// functions: each lane's arithmetic is the same alone and in its block.
 fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     sys: &S,
     stepper: &Stepper,
@@ -1353,7 +1399,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     one_change: bool,
     found: &mut Vec<Found<N>>,
     scratch: &mut Scratch<N>,
-) -> Option<Stop<N>> {
+) -> Replayed<N> {
     let mut b = Block::<N, 1>::from_states(&[start.state]);
     b.set_lane(0, &start.state, &start.comp);
     let mut monitor = start.monitor;
@@ -1373,6 +1419,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     // The state after the last replayed step as reported, its values in `g_end` and
     // `m_end`: the next step's start when it follows at once.
     let mut last: Option<Block<N, 1>> = None;
+    let mut crossed = false;
     while changed != 0 {
         let j = u64::from(changed.trailing_zeros());
         changed &= changed - 1;
@@ -1414,6 +1461,7 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
         if !may_cross {
             continue;
         }
+        crossed = true;
         located.clear();
         located.resize(plan.functions.len(), None);
         hits.clear();
@@ -1456,18 +1504,22 @@ fn replay_lane<S: SplitHamiltonian<N>, U: Update, const N: usize>(
                 if let Some(m) = m.as_mut() {
                     m.observe(sys, &at.s);
                 }
-                return Some(Stop {
+                return Replayed::Crossed(Some(Stop {
                     fault: Fault::Event,
                     step: start.step + j,
                     state: at.lane(0),
                     comp: at.lane_comp(0),
                     max_energy_error: m.map_or(f64::NAN, |m| m.max_de[0]),
                     max_angular_momentum_error: m.map_or(f64::NAN, |m| m.max_dh[0]),
-                });
+                }));
             }
         }
     }
-    None
+    if crossed {
+        Replayed::Crossed(None)
+    } else {
+        Replayed::Unchanged
+    }
 }
 
 /// Writes the rows of the output points at `step` (the block's states are those after
@@ -1728,6 +1780,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_window_looked_at_once_is_replayed_first_where_its_chord_crosses_zero() {
+        // The chord's step, and its neighbour within half a step of the crossing.
+        assert_eq!(band_of_change(1.0, -1.0, 8), Some(0b1_1000));
+        assert_eq!(band_of_change(1.0, -3.0, 8), Some(0b110));
+        assert_eq!(band_of_change(-1.0, 31.0, 8), Some(0b1));
+        assert_eq!(band_of_change(-7.0, 1.0, 8), Some(0b1100_0000));
+        // A zero at either end: the first or the last step.
+        assert_eq!(band_of_change(0.0, 1.0, 8), Some(0b1));
+        assert_eq!(band_of_change(1.0, 0.0, 8), Some(0b1000_0000));
+        assert_eq!(band_of_change(1.0, 0.0, 64), Some(1 << 63));
+        // No estimate: one sign, or not finite.
+        assert_eq!(band_of_change(1.0, 2.0, 8), None);
+        assert_eq!(band_of_change(f64::NAN, -1.0, 8), None);
+        assert_eq!(band_of_change(0.0, 0.0, 8), None);
     }
 
     #[test]
