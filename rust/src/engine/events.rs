@@ -1216,7 +1216,11 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
             if U::COMPENSATED {
                 watch.start.comp = bs.block.comp;
             }
-            watch.start.monitor = bs.monitor.as_deref().copied();
+            // An engine is monitored from its start or never: unmonitored, the copy
+            // stays None, and assigning the Option anew would copy its whole size.
+            if let Some(m) = bs.monitor.as_deref() {
+                watch.start.monitor = Some(*m);
+            }
         }
         watch.changed = [0; L];
         // Each lane's r·v at the window's start, from which a flagged lane's step of

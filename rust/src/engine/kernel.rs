@@ -320,6 +320,9 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
     write_points(bs, &mut target, steps_before);
     let mut done = 0u64;
     let mut saved = 0usize;
+    // Each chunk's events, final once its fault checks have passed; one buffer for all
+    // chunks (`append` leaves it empty), so that a chunk with events allocates nothing.
+    let mut pending = Vec::new();
     while done < steps {
         let to_save = if save_every > 0 {
             save_every - done % save_every
@@ -331,8 +334,6 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         let chunk = CHECK_INTERVAL.min(steps - done).min(to_save).min(to_point);
         let start = bs.clone();
         bs.block.closest = [f64::INFINITY; L];
-        // This chunk's events: final once the fault checks below have passed.
-        let mut pending = Vec::new();
         let mut parked = match watch.as_mut() {
             None => {
                 run_steps::<S, U, N, L>(
