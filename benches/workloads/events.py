@@ -37,13 +37,21 @@ def _timed(ctx: Context, y0: np.ndarray, steps: int, method: str, events: tuple,
                 info={"method": method, "events": [e.label() for e in events], "found": found})
 
 
+def _per_event(m: Meas, plain: Meas) -> str:
+    """The run's time beyond the run without events, per event found: the whole cost of
+    events (the watch at every step included) in the unit that the 1.3x target sets a
+    budget in (0.3 x the step's cost x the steps between two events)."""
+    found = m.info["found"]
+    return fmt_ns((m.seconds - plain.seconds) * 1e9 / found) if found else "-"
+
+
 @register("events", "cost of two non-terminal events (pericentre, apocentre) on a batch", order=70)
 def events(ctx: Context) -> dict[str, Any]:
     n, steps = (1_000, 2_000) if ctx.quick else (4_000, 5_000)
     y0 = ctx.orbits(n)
     ctx.say(f"{n} orbits x {steps} steps of dt = P/1000 (e = 0.5), 1 thread, compensated; "
             "ns per orbit-step, median of interleaved rounds (lower is better)")
-    rows, targets, out = [], [], []
+    rows, targets, out, budgets = [], [], [], []
     for method in METHODS:
         plain, idle, watched = ctx.interleave([
             lambda: _timed(ctx, y0, steps, method, (), f"{method}, no events"),
@@ -54,10 +62,16 @@ def events(ctx: Context) -> dict[str, Any]:
         ratio = watched.seconds / plain.seconds
         for m in (plain, idle, watched):
             rows.append([m.label, fmt_ns(m.ns_per_orbit_step), fmt_ns(m.ns_min), f"{m.spread:.0%}",
-                         str(m.repeats), str(m.info["found"]), fmt_ratio(m.seconds / plain.seconds)])
+                         str(m.repeats), str(m.info["found"]), fmt_ratio(m.seconds / plain.seconds),
+                         _per_event(m, plain)])
         out += [plain.to_json(), idle.to_json(), watched.to_json()]
+        if watched.info["found"]:
+            budgets.append(f"{method} {fmt_ns(0.3 * plain.seconds * 1e9 / watched.info['found'])} ns")
         targets.append(ctx.target(f"{method}: two non-terminal events cost <= 1.3x the run without",
                                   value=ratio, limit=1.3, shown=f"{ratio:.2f}x", of=[plain, watched],
                                   ratio_of=(watched, plain)))
-    ctx.table(["run", "ns/orbit-step", "min", "spread", "reps", "events found", "time / no events"], rows)
+    ctx.table(["run", "ns/orbit-step", "min", "spread", "reps", "events found", "time / no events",
+               "extra ns / event"], rows)
+    if budgets:
+        ctx.say("what an event may cost within 1.3x, from the runs without events: " + ", ".join(budgets))
     return {"rows": out, "targets": targets}
