@@ -9,8 +9,11 @@ use crate::analytic::dd::two_sum;
 /// One value per lane.
 pub type Lanes<const L: usize> = [f64; L];
 
-/// A block of `L` states of an `N`-slot internal state vector.
+/// A block of `L` states of an `N`-slot internal state vector. On a cache line's
+/// boundary, so that a vector of lanes never straddles two lines (each pass loads and
+/// stores every slot of the block).
 #[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
 pub struct Block<const N: usize, const L: usize> {
     /// The state, slot-major: `s[slot][lane]`.
     pub s: [Lanes<L>; N],
@@ -56,6 +59,12 @@ impl<const N: usize, const L: usize> Block<N, L> {
         }
     }
 }
+
+/// A value on a cache line's boundary: the kick rates a block's passes read and write
+/// with it, kept apart from the block.
+#[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
+pub struct CacheAligned<T>(pub T);
 
 /// How a sub-flow adds an increment to a state variable.
 pub trait Update: Copy + Send + Sync + 'static {

@@ -6,7 +6,7 @@ use super::energy::{step_jumped, EnergyWatch};
 use super::events::{self, EventPlan, Found, Watch};
 use crate::integrators::processed::ScaledProcessor;
 use crate::integrators::stepper::{rk4_step, splitting_step, splitting_steps, ScaledSplitting};
-use crate::lanes::{Block, Lanes, Update};
+use crate::lanes::{Block, CacheAligned, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
 
 /// Steps between fault checks. A lane that faults inside a chunk is replayed alone
@@ -299,7 +299,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
     mut target: SaveTarget<'_>,
     plan: &EventPlan,
 ) {
-    let mut rate = initial_rate(sys, stepper, &mut bs.block);
+    let mut rate = CacheAligned(initial_rate(sys, stepper, &mut bs.block));
     let mut energy = EnergyWatch::new(sys, &bs.block);
     let mut watch = Watch::new(
         sys,
@@ -340,7 +340,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                     sys,
                     stepper,
                     &mut bs.block,
-                    &mut rate,
+                    &mut rate.0,
                     bs.monitor.as_deref_mut(),
                     chunk,
                 );
@@ -351,7 +351,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
                 stepper,
                 plan,
                 bs,
-                &mut rate,
+                &mut rate.0,
                 w,
                 &start,
                 steps_before + done,
@@ -388,7 +388,7 @@ pub fn advance_block<S: SplitHamiltonian<N>, U: Update, const N: usize, const L:
         found.append(&mut pending);
         if parked {
             // The rate is a pure function of the coordinates: the other lanes' bits stay.
-            rate = initial_rate(sys, stepper, &mut bs.block);
+            rate = CacheAligned(initial_rate(sys, stepper, &mut bs.block));
             energy = EnergyWatch::new(sys, &bs.block);
         }
         done += chunk;
