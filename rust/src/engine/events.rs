@@ -14,11 +14,12 @@
 use super::kernel::{self, initial_rate, run_steps, BlockState, Monitor, Stepper, Stop};
 use crate::error::{invalid, Error};
 use crate::integrators::stepper::{
-    carried_leapfrog, kick_ended_step, rk4_step, splitting_step, ScaledSplitting,
+    carried_leapfrog, carried_leapfrog_looked_at, kick_ended_step, rk4_step, splitting_step,
+    ScaledSplitting,
 };
 use crate::lanes::{Block, Lanes, Update};
 use crate::registry::SystemSpec;
-use crate::systems::{Fault, SplitHamiltonian};
+use crate::systems::{apply_kick, Fault, SplitHamiltonian};
 
 /// Width in θ (the fraction of the step) to which an event is located: 1e-12·|dt| in time.
 pub const ROOT_TOLERANCE: f64 = 1e-12;
@@ -356,6 +357,11 @@ impl EventPlan {
         Ok(())
     }
 
+    /// Whether an event of the plan stops its orbit (a terminal one).
+    fn stops_orbits(&self) -> bool {
+        self.specs.iter().any(|s| s.terminal)
+    }
+
     pub fn watches(&self) -> bool {
         !self.specs.is_empty()
     }
@@ -433,6 +439,7 @@ pub struct Watch<const N: usize, const L: usize> {
 
 /// What a replay starts from: the states, compensation terms and monitor of a block.
 #[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
 struct WindowStart<const N: usize, const L: usize> {
     s: [Lanes<L>; N],
     comp: [Lanes<L>; N],
@@ -1172,8 +1179,8 @@ const WINDOW: u64 = 8;
 
 /// Steps of a window looked at once (`apsides_sparse`), except the leapfrog's: a replay
 /// goes back half as far as from `WINDOW`'s, and a window's end costs one look at r·v
-/// and a copy of the block (the leapfrog's windows are `WINDOW` long: each also ends in
-/// a closing kick of its own). yoshida4's events, both apsides at dt = P/1000: 3.06 ns
+/// and a copy of the block (the leapfrog's windows are `WINDOW` long: each also costs
+/// a closing kick, on the copy, see `run_sparse_leapfrog`). yoshida4's events, both apsides at dt = P/1000: 3.06 ns
 /// per orbit-step at 8, 2.72 at 4, 3.31 at 2; the leapfrog's 2.35 at 8, 2.41 at 4.
 const SPARSE_WINDOW: u64 = 4;
 
@@ -1203,6 +1210,24 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
     let mut done = 0;
     let in_pass = watched_in_pass::<S, N>(stepper, plan, bs.monitor.is_some());
     let sparse = apsides_sparse(sys, plan, bs);
+    match in_pass {
+        Some(c) if sparse && c.is_leapfrog() && L > 1 && !plan.stops_orbits() => {
+            run_sparse_leapfrog::<S, U, N, L>(
+                sys,
+                stepper,
+                plan,
+                c,
+                bs,
+                rate,
+                watch,
+                chunk_start,
+                (first_step, chunk),
+                pending,
+            );
+            return false;
+        }
+        _ => {}
+    }
     let full_window = match stepper {
         Stepper::Splitting(c) if sparse && !c.is_leapfrog() => SPARSE_WINDOW,
         _ => WINDOW,
@@ -1295,34 +1320,20 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
                 comp: std::array::from_fn(|k| comp[k][lane]),
                 monitor: monitor.map(|m| m.lane(lane)),
             };
-            let mut replay = |mask| {
-                replay_lane::<S, U, N>(
-                    sys,
-                    stepper,
-                    plan,
-                    &start,
-                    (lane, mask),
-                    sparse,
-                    pending,
-                    &mut watch.scratch,
-                )
-            };
-            // Looked at once, the window's one change of sign is first looked for in the
-            // steps its values at the ends point to; the whole window only when it is
-            // not there (the replay is the same up to the step that changes).
-            let (g0, g1) = (window_start_values[lane], watch.previous[0][lane]);
-            let band = if sparse {
-                band_of_change(g0, g1, window)
-            } else {
-                None
-            };
-            let replayed = match band {
-                Some(band) => match replay(band) {
-                    Replayed::Unchanged => replay(mask),
-                    crossed => crossed,
-                },
-                None => replay(mask),
-            };
+            let looked_once = sparse.then(|| {
+                let (g0, g1) = (window_start_values[lane], watch.previous[0][lane]);
+                (g0, g1, window)
+            });
+            let replayed = replay_window::<S, U, N>(
+                sys,
+                stepper,
+                plan,
+                &start,
+                (lane, mask),
+                looked_once,
+                pending,
+                &mut watch.scratch,
+            );
             let Replayed::Crossed(Some(event_stop)) = replayed else {
                 continue;
             };
@@ -1349,6 +1360,164 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
         }
     }
     parked
+}
+
+/// The sparse look (`apsides_sparse`) of a leapfrog whose passes could watch it
+/// (`watched_in_pass`), for a plan that stops no orbit: the chunk's steps stay carried
+/// from its start to its end, as without events, and at each window's end a copy of the
+/// block is given its closing kick (the window's end as the run has it, bit for bit)
+/// and looked at, then serves the next window as its start. A window that ended the
+/// carried steps and started them anew cost a pass without the pipelining, a closing
+/// kick and a load and store of the whole block: leapfrog, both apsides at dt = P/16000
+/// (events in one orbit-step in 8000), 1.9 ns per orbit-step against 1.0 without events.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn run_sparse_leapfrog<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    plan: &EventPlan,
+    c: &ScaledSplitting,
+    bs: &mut BlockState<N, L>,
+    rate: &mut [Lanes<L>; N],
+    watch: &mut Watch<N, L>,
+    chunk_start: &BlockState<N, L>,
+    (first_step, chunk): (u64, u64),
+    pending: &mut Vec<Found<N>>,
+) {
+    let running: [bool; L] = std::array::from_fn(|l| l < bs.lanes && bs.running(l));
+    // The starts of the current window and of the next, taking turns.
+    let mut starts = [chunk_start.block; 2];
+    let (mut current, mut begun) = (0, 0);
+    carried_leapfrog_looked_at::<S, U, N, L>(
+        sys,
+        c,
+        &mut bs.block,
+        rate,
+        chunk,
+        |_, _, _| {},
+        WINDOW,
+        // Inlined, so that it is compiled for the kernel's vector instructions (a closure
+        // of its own is compiled for the baseline's: its look took 15 % of the run).
+        #[inline(always)]
+        |j, b, rate, closing_kick| {
+            let next = &mut starts[1 - current];
+            next.s = b.s;
+            if U::COMPENSATED {
+                next.comp = b.comp;
+            }
+            apply_kick::<S, U, N, L>(next, rate, closing_kick);
+            let [first, second] = &starts;
+            let (from, end) = if current == 0 {
+                (first, second)
+            } else {
+                (second, first)
+            };
+            look_and_replay::<S, U, N, L>(
+                sys,
+                stepper,
+                plan,
+                watch,
+                &end.s,
+                from,
+                (first_step + begun, j - begun),
+                &running,
+                pending,
+            );
+            (current, begun) = (1 - current, j);
+        },
+    );
+    look_and_replay::<S, U, N, L>(
+        sys,
+        stepper,
+        plan,
+        watch,
+        &bs.block.s,
+        &starts[current],
+        (first_step + begun, chunk - begun),
+        &running,
+        pending,
+    );
+}
+
+/// Looks once at a window of `window` steps that started at `from`, after `at` steps,
+/// and ends at `end`: replays each running lane whose r·v changed sign in it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn look_and_replay<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    plan: &EventPlan,
+    watch: &mut Watch<N, L>,
+    end: &[Lanes<L>; N],
+    from: &Block<N, L>,
+    (at, window): (u64, u64),
+    running: &[bool; L],
+    pending: &mut Vec<Found<N>>,
+) {
+    let window_start_values = watch.previous[0];
+    watch.changed = [0; L];
+    watch.observe(sys, plan, end, (1 << window) - 1);
+    for lane in 0..L {
+        let mask = watch.changed[lane];
+        if mask == 0 || !running[lane] {
+            continue;
+        }
+        let start = Start {
+            step: at,
+            state: from.lane(lane),
+            comp: from.lane_comp(lane),
+            monitor: None,
+        };
+        let ends = (window_start_values[lane], watch.previous[0][lane], window);
+        replay_window::<S, U, N>(
+            sys,
+            stepper,
+            plan,
+            &start,
+            (lane, mask),
+            Some(ends),
+            pending,
+            &mut watch.scratch,
+        );
+    }
+}
+
+/// Replays a flagged lane's window from `start` (`replay_lane`). Looked at once (the
+/// function's values at the window's ends and its length in `looked_once`), the
+/// window's one change of sign is first looked for in the steps those values point to;
+/// the whole window only when it is not there (the replay is the same up to the step
+/// that changes).
+#[allow(clippy::too_many_arguments)]
+fn replay_window<S: SplitHamiltonian<N>, U: Update, const N: usize>(
+    sys: &S,
+    stepper: &Stepper,
+    plan: &EventPlan,
+    start: &Start<N>,
+    (lane, changed): (usize, u64),
+    looked_once: Option<(f64, f64, u64)>,
+    pending: &mut Vec<Found<N>>,
+    scratch: &mut Scratch<N>,
+) -> Replayed<N> {
+    let sparse = looked_once.is_some();
+    let mut replay = |mask| {
+        replay_lane::<S, U, N>(
+            sys,
+            stepper,
+            plan,
+            start,
+            (lane, mask),
+            sparse,
+            pending,
+            scratch,
+        )
+    };
+    match looked_once.and_then(|(g0, g1, window)| band_of_change(g0, g1, window)) {
+        Some(band) => match replay(band) {
+            Replayed::Unchanged => replay(changed),
+            crossed => crossed,
+        },
+        None => replay(changed),
+    }
 }
 
 /// Forgets `lane`'s pending events from step `step` on (after it stopped there).
