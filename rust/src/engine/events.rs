@@ -697,6 +697,7 @@ fn watched_in_pass<'a, S: SplitHamiltonian<N>, const N: usize>(
 /// most once in the window then, so the signs at its ends show whether it did, and the
 /// replay finds the step. The same events as a look after every step, with no look at
 /// all inside the window: the method's passes run as they run without events.
+#[inline(always)]
 fn apsides_sparse<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     sys: &S,
     plan: &EventPlan,
@@ -707,10 +708,13 @@ fn apsides_sparse<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
         return false;
     }
     let least = SPARSE_APSIDES * WINDOW as f64 * plan.dt.abs();
-    plan.watches_apsides_alone()
-        && (0..bs.lanes)
-            .filter(|&l| bs.running(l))
-            .all(|l| sys.apsis_spacing(&bs.block.lane(l)) >= least)
+    if !plan.watches_apsides_alone() {
+        return false;
+    }
+    // The whole block's spacings in one vectorised pass: lane by lane, in a function of
+    // its own compiled for the baseline, they took 2 % of a leapfrog's run at P/16000.
+    let spacing = sys.apsis_spacing(&bs.block.s);
+    (0..bs.lanes).all(|l| spacing[l] >= least || !bs.running(l))
 }
 
 /// Windows between two apsides, at least, for `apsides_sparse`: a margin of two over one
@@ -1180,8 +1184,9 @@ const WINDOW: u64 = 8;
 /// Steps of a window looked at once (`apsides_sparse`), except the leapfrog's: a replay
 /// goes back half as far as from `WINDOW`'s, and a window's end costs one look at r·v
 /// and a copy of the block (the leapfrog's windows are `WINDOW` long: each also costs
-/// a closing kick, on the copy, see `run_sparse_leapfrog`). yoshida4's events, both apsides at dt = P/1000: 3.06 ns
-/// per orbit-step at 8, 2.72 at 4, 3.31 at 2; the leapfrog's 2.35 at 8, 2.41 at 4.
+/// a closing kick, on the copy, see `run_sparse_leapfrog`). yoshida4's events, both
+/// apsides at dt = P/1000: 3.06 ns per orbit-step at 8, 2.72 at 4, 3.31 at 2; the
+/// leapfrog's 2.35 at 8, 2.41 at 4.
 const SPARSE_WINDOW: u64 = 4;
 
 /// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
@@ -1369,7 +1374,8 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
 /// and looked at, then serves the next window as its start. A window that ended the
 /// carried steps and started them anew cost a pass without the pipelining, a closing
 /// kick and a load and store of the whole block: leapfrog, both apsides at dt = P/16000
-/// (events in one orbit-step in 8000), 1.9 ns per orbit-step against 1.0 without events.
+/// (events in one orbit-step in 8000), 1.9 ns per orbit-step against 1.0 without events
+/// (1.4 looked at this way).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn run_sparse_leapfrog<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(

@@ -174,12 +174,13 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
         self.kick_drift_rate::<U, L>(b, rate, h_first, h_kick, h_drift, h_last);
     }
 
-    /// A lower bound on the time between two successive zeros of the radial motion r·v of
-    /// slots 0–5 (two apsides) on the orbit through `s`: half the period of a bound
-    /// Kepler orbit, infinite for an unbound one (a single pericentre); zero where the
-    /// system knows none. An event watch can then look at r·v less often than every step.
-    fn apsis_spacing(&self, _s: &[f64; N]) -> f64 {
-        0.0
+    /// Per lane, a lower bound on the time between two successive zeros of the radial
+    /// motion r·v of slots 0–5 (two apsides) on the orbit through its state: half the
+    /// period of a bound Kepler orbit, infinite for an unbound one (a single pericentre);
+    /// zero where the system knows none. An event watch can then look at r·v less often
+    /// than every step.
+    fn apsis_spacing<const L: usize>(&self, _s: &[Lanes<L>; N]) -> Lanes<L> {
+        [0.0; L]
     }
 
     /// Whether `force_gradient` is implemented, so that the force-gradient methods apply.

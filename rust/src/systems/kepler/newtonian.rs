@@ -241,16 +241,21 @@ impl SplitHamiltonian<6> for Kepler {
     }
 
     /// Pericentre to apocentre is half a period, P/2 = π √(a³/GM) with a = −GM/(2E).
-    fn apsis_spacing(&self, s: &[f64; 6]) -> f64 {
-        let [e] = self.energy(&std::array::from_fn(|k| [s[k]]));
-        if !e.is_finite() {
-            0.0
-        } else if e >= 0.0 {
-            f64::INFINITY
-        } else {
-            let a = -self.gm / (2.0 * e);
-            std::f64::consts::PI * (a * a * a / self.gm).sqrt()
+    #[inline(always)]
+    fn apsis_spacing<const L: usize>(&self, s: &[Lanes<L>; 6]) -> Lanes<L> {
+        let e = self.energy(s);
+        let mut spacing = [0.0; L];
+        for l in 0..L {
+            let a = -self.gm / (2.0 * e[l]);
+            spacing[l] = if !e[l].is_finite() {
+                0.0
+            } else if e[l] >= 0.0 {
+                f64::INFINITY
+            } else {
+                std::f64::consts::PI * (a * a * a / self.gm).sqrt()
+            };
         }
+        spacing
     }
 }
 
