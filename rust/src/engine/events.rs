@@ -434,8 +434,80 @@ pub struct Watch<const N: usize, const L: usize> {
     /// The block at the current window's start (its compensation terms only when
     /// compensated: a plain update never changes them), the replay's starting point.
     start: WindowStart<N, L>,
+    forecast: ApsisForecast<N, L>,
     scratch: Scratch<N>,
 }
+
+/// Per lane, where its next apsis is expected and the state kept just before it
+/// (`run_forecast_apsides`). A forecast only chooses where a replay starts: a wrong
+/// one costs a longer replay, never an event.
+#[derive(Clone, Copy, Debug)]
+struct ApsisForecast<const N: usize, const L: usize> {
+    /// The run's step count (fractional) at the next apsis; NaN where unknown.
+    next: [f64; L],
+    /// The run's step count at the last apsis met; NaN where unknown.
+    last: [f64; L],
+    /// Steps into the current chunk after which the state is kept; `u64::MAX`: none.
+    keep_at: [u64; L],
+    kept: [Option<Start<N>>; L],
+}
+
+impl<const N: usize, const L: usize> ApsisForecast<N, L> {
+    fn new() -> Self {
+        ApsisForecast {
+            next: [f64::NAN; L],
+            last: [f64::NAN; L],
+            keep_at: [u64::MAX; L],
+            kept: [None; L],
+        }
+    }
+
+    /// Sets `lane`'s keep step for its next apsis, if that falls after `now` steps of
+    /// the chunk starting at step `first`, `chunk` steps long.
+    fn schedule(&mut self, lane: usize, apart: f64, first: u64, chunk: u64, now: u64) {
+        #[cfg(test)]
+        let shift = tests::FORECAST_SHIFT.load(std::sync::atomic::Ordering::Relaxed) as f64;
+        #[cfg(not(test))]
+        let shift = 0.0;
+        let keep = (self.next[lane] - first as f64 - keep_margin(apart) + shift).floor();
+        self.keep_at[lane] = if !(keep < chunk as f64) {
+            u64::MAX
+        } else if keep <= now as f64 {
+            if now == 0 {
+                0
+            } else {
+                u64::MAX
+            }
+        } else {
+            keep as u64
+        };
+    }
+
+    /// After an apsis at step count `t`: the next is expected the last two's distance
+    /// on (the method's orbit keeps its own period, not quite its energy's), or, with
+    /// no last one close to the energy's half period `apart`, that far on.
+    fn met(&mut self, lane: usize, t: f64, apart: f64) {
+        let measured = t - self.last[lane];
+        let spacing = if measured > 0.5 * apart && measured < 2.0 * apart {
+            measured
+        } else {
+            apart
+        };
+        self.last[lane] = t;
+        self.next[lane] = t + spacing;
+    }
+}
+
+/// Steps before a lane's expected apsis its state is kept: one for the step the apsis
+/// falls in, and a thousandth of the steps between two for the forecast's error
+/// (the leapfrog's, both apsides at dt = P/1000, e = 0.5: a few hundredths of a step).
+fn keep_margin(apart: f64) -> f64 {
+    1.0 + 1e-3 * apart
+}
+
+/// Steps of the forecast run's longest stretch between two looks at every lane's r·v
+/// (a replay's steps are a 64-bit mask).
+const SEGMENT: u64 = 64;
 
 /// What a replay starts from: the states, compensation terms and monitor of a block.
 #[derive(Clone, Copy, Debug)]
@@ -597,6 +669,7 @@ impl<const N: usize, const L: usize> Watch<N, L> {
                 comp: b.comp,
                 monitor: None,
             },
+            forecast: ApsisForecast::new(),
             scratch: Scratch::default(),
         })
     }
@@ -691,33 +764,45 @@ fn watched_in_pass<'a, S: SplitHamiltonian<N>, const N: usize>(
     }
 }
 
-/// Whether a window's steps can be watched by one look at its end: the plan watches a
-/// Kepler orbit's apsides alone, and no running lane can meet two within a window (its
-/// apsides are at least `SPARSE_APSIDES` windows apart). A lane's r·v changes sign at
-/// most once in the window then, so the signs at its ends show whether it did, and the
+/// Each lane's least time between two apsides (`SplitHamiltonian::apsis_spacing`), when
+/// the plan watches a Kepler orbit's apsides alone: where they are at least
+/// `SPARSE_APSIDES` windows apart for every running lane, its r·v changes sign at most
+/// once in a window, so the signs at the window's ends show whether it did, and the
 /// replay finds the step. The same events as a look after every step, with no look at
 /// all inside the window: the method's passes run as they run without events.
 #[inline(always)]
-fn apsides_sparse<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
+fn apsis_spacings<S: SplitHamiltonian<N>, const N: usize, const L: usize>(
     sys: &S,
     plan: &EventPlan,
     bs: &BlockState<N, L>,
-) -> bool {
+) -> Option<Lanes<L>> {
     #[cfg(test)]
     if tests::LOOK_EVERY_STEP.load(std::sync::atomic::Ordering::Relaxed) {
-        return false;
-    }
-    let least = SPARSE_APSIDES * WINDOW as f64 * plan.dt.abs();
-    if !plan.watches_apsides_alone() {
-        return false;
+        return None;
     }
     // The whole block's spacings in one vectorised pass: lane by lane, in a function of
     // its own compiled for the baseline, they took 2 % of a leapfrog's run at P/16000.
-    let spacing = sys.apsis_spacing(&bs.block.s);
-    (0..bs.lanes).all(|l| spacing[l] >= least || !bs.running(l))
+    plan.watches_apsides_alone()
+        .then(|| sys.apsis_spacing(&bs.block.s))
 }
 
-/// Windows between two apsides, at least, for `apsides_sparse`: a margin of two over one
+/// The longest window (up to `SEGMENT`, at least `WINDOW` steps) such that every
+/// running lane's apsides are `SPARSE_APSIDES` windows apart; None if there is none.
+#[inline(always)]
+fn sparse_window<const N: usize, const L: usize>(
+    spacing: &Lanes<L>,
+    dt: f64,
+    bs: &BlockState<N, L>,
+) -> Option<u64> {
+    let least = (0..bs.lanes)
+        .filter(|&l| bs.running(l))
+        .map(|l| spacing[l])
+        .fold(f64::INFINITY, f64::min);
+    let window = (least / (SPARSE_APSIDES * dt.abs())).min(SEGMENT as f64);
+    (window >= WINDOW as f64).then_some(window as u64)
+}
+
+/// Windows between two apsides, at least, for `apsis_spacings`: a margin of two over one
 /// window, for the method's orbit, whose period is not exactly its energy's (at dt = P/32,
 /// the coarsest this allows, a leapfrog orbit's is within a few percent of it).
 const SPARSE_APSIDES: f64 = 2.0;
@@ -1213,26 +1298,27 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
 ) -> bool {
     let mut parked = false;
     let mut done = 0;
-    let in_pass = watched_in_pass::<S, N>(stepper, plan, bs.monitor.is_some());
-    let sparse = apsides_sparse(sys, plan, bs);
-    match in_pass {
-        Some(c) if sparse && c.is_leapfrog() && L > 1 && !plan.stops_orbits() => {
-            run_sparse_leapfrog::<S, U, N, L>(
+    let spacing = apsis_spacings(sys, plan, bs);
+    let sparse = spacing.as_ref().and_then(|s| sparse_window(s, plan.dt, bs));
+    if let (Some(spacing), Some(segment)) = (spacing, sparse) {
+        if !plan.stops_orbits() {
+            run_forecast_apsides::<S, U, N, L>(
                 sys,
                 stepper,
                 plan,
-                c,
                 bs,
                 rate,
                 watch,
                 chunk_start,
                 (first_step, chunk),
+                (&spacing, segment),
                 pending,
             );
             return false;
         }
-        _ => {}
     }
+    let sparse = sparse.is_some();
+    let in_pass = watched_in_pass::<S, N>(stepper, plan, bs.monitor.is_some());
     let full_window = match stepper {
         Stepper::Splitting(c) if sparse && !c.is_leapfrog() => SPARSE_WINDOW,
         _ => WINDOW,
@@ -1367,124 +1453,215 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
     parked
 }
 
-/// The sparse look (`apsides_sparse`) of a leapfrog whose passes could watch it
-/// (`watched_in_pass`), for a plan that stops no orbit: the chunk's steps stay carried
-/// from its start to its end, as without events, and at each window's end a copy of the
-/// block is given its closing kick (the window's end as the run has it, bit for bit)
-/// and looked at, then serves the next window as its start. A window that ended the
-/// carried steps and started them anew cost a pass without the pipelining, a closing
-/// kick and a load and store of the whole block: leapfrog, both apsides at dt = P/16000
-/// (events in one orbit-step in 8000), 1.9 ns per orbit-step against 1.0 without events
-/// (1.4 looked at this way).
+/// The non-terminal apsides of Kepler orbits at least `SPARSE_APSIDES` segments of
+/// `segment` steps apart (`sparse_window`), watched by a forecast: each lane's next
+/// apsis is expected where its orbit's mean anomaly next reaches 0 or π
+/// (`SplitHamiltonian::time_to_apsis`), then the last two apsides' distance on; its
+/// state is kept a step or so before (`keep_margin`), and r·v is looked at once a
+/// segment. A lane whose r·v changed sign in a segment is replayed from its kept state
+/// when that precedes the change, else from the segment's start, reached from the
+/// chunk's. The steps run as they run without events, with a look at a few lanes' states
+/// between them and at the block's once a segment; a leapfrog's stay carried, each look
+/// giving a copy its closing kick. Windows of 8 steps, each with a copy of the block and
+/// a replay from the window's start, cost the leapfrog both apsides at dt = P/1000
+/// 2.0-2.3× the run without events.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn run_sparse_leapfrog<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+fn run_forecast_apsides<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
     sys: &S,
     stepper: &Stepper,
     plan: &EventPlan,
-    c: &ScaledSplitting,
     bs: &mut BlockState<N, L>,
     rate: &mut [Lanes<L>; N],
     watch: &mut Watch<N, L>,
     chunk_start: &BlockState<N, L>,
     (first_step, chunk): (u64, u64),
+    (spacing, segment): (&Lanes<L>, u64),
     pending: &mut Vec<Found<N>>,
 ) {
     let running: [bool; L] = std::array::from_fn(|l| l < bs.lanes && bs.running(l));
-    // The starts of the current window and of the next, taking turns.
-    let mut starts = [chunk_start.block; 2];
-    let (mut current, mut begun) = (0, 0);
-    carried_leapfrog_looked_at::<S, U, N, L>(
-        sys,
-        c,
-        &mut bs.block,
-        rate,
-        chunk,
-        |_, _, _| {},
-        WINDOW,
-        // Inlined, so that it is compiled for the kernel's vector instructions (a closure
-        // of its own is compiled for the baseline's: its look took 15 % of the run).
-        #[inline(always)]
-        |j, b, rate, closing_kick| {
-            let next = &mut starts[1 - current];
-            next.s = b.s;
-            if U::COMPENSATED {
-                next.comp = b.comp;
+    let mut apart = [0.0; L];
+    for l in 0..L {
+        apart[l] = spacing[l] / plan.dt.abs();
+    }
+    let lane_start = |l: usize| Start {
+        step: first_step,
+        state: chunk_start.block.lane(l),
+        comp: chunk_start.block.lane_comp(l),
+        monitor: None,
+    };
+    let forecast = &mut watch.forecast;
+    for l in (0..L).filter(|&l| running[l]) {
+        if !(forecast.next[l] >= first_step as f64) {
+            let ahead = sys.time_to_apsis(&chunk_start.block.lane(l), plan.dt > 0.0);
+            forecast.next[l] = first_step as f64 + ahead / plan.dt.abs();
+            forecast.last[l] = f64::NAN;
+        }
+        forecast.schedule(l, apart[l], first_step, chunk, 0);
+        forecast.kept[l] = (forecast.keep_at[l] == 0).then(|| lane_start(l));
+    }
+    // The chunk's next look: a segment's end or a lane's keep step.
+    let next_look = |forecast: &ApsisForecast<N, L>, j: u64| {
+        let segment_end = (j / segment + 1) * segment;
+        (0..L)
+            .map(|l| forecast.keep_at[l])
+            .filter(|&k| k > j)
+            .fold(segment_end, u64::min)
+    };
+    let first_look = next_look(&watch.forecast, 0);
+    // At the end of a segment, `j` steps into the chunk, the block's states as reported.
+    let mut segment_end = |watch: &mut Watch<N, L>, j: u64, seen: &[Lanes<L>; N]| {
+        {
+            let from = (j - 1) / segment * segment;
+            let window_start_values = watch.previous[0];
+            watch.changed = [0; L];
+            watch.observe(sys, plan, seen, 1);
+            for l in (0..L).filter(|&l| running[l] && watch.changed[l] != 0) {
+                let found = pending.len();
+                let end = first_step + j;
+                // No change between a state kept in the segment before and this one's
+                // start: the one change is after it.
+                let kept = watch.forecast.kept[l].filter(|k| k.step < end && end - k.step <= 64);
+                let mut replayed = Replayed::Unchanged;
+                if let Some(k) = kept {
+                    let mask = u64::MAX >> (64 - (end - k.step));
+                    replayed = replay_lane::<S, U, N>(
+                        sys,
+                        stepper,
+                        plan,
+                        &k,
+                        (l, mask),
+                        true,
+                        pending,
+                        &mut watch.scratch,
+                    );
+                }
+                if let Replayed::Unchanged = replayed {
+                    let start = advanced::<S, U, N>(sys, stepper, &lane_start(l), from);
+                    let ends = (window_start_values[l], watch.previous[0][l], j - from);
+                    replay_window::<S, U, N>(
+                        sys,
+                        stepper,
+                        plan,
+                        &start,
+                        (l, u64::MAX >> (64 - (j - from))),
+                        Some(ends),
+                        pending,
+                        &mut watch.scratch,
+                    );
+                }
+                if let Some(f) = pending[found..].last() {
+                    let forecast = &mut watch.forecast;
+                    forecast.met(l, f.step as f64 + f.theta, apart[l]);
+                    forecast.schedule(l, apart[l], first_step, chunk, j);
+                }
             }
-            apply_kick::<S, U, N, L>(next, rate, closing_kick);
-            let [first, second] = &starts;
-            let (from, end) = if current == 0 {
-                (first, second)
-            } else {
-                (second, first)
-            };
-            look_and_replay::<S, U, N, L>(
+        }
+    };
+    let ends_segment = |j: u64| j % segment == 0;
+    match stepper {
+        Stepper::Splitting(c) if c.is_leapfrog() && L > 1 && bs.monitor.is_none() => {
+            let mut end = chunk_start.block;
+            carried_leapfrog_looked_at::<S, U, N, L>(
                 sys,
-                stepper,
-                plan,
-                watch,
-                &end.s,
-                from,
-                (first_step + begun, j - begun),
-                &running,
-                pending,
+                c,
+                &mut bs.block,
+                rate,
+                chunk,
+                |_, _, _| {},
+                first_look,
+                // Inlined, so that it is compiled for the kernel's vector instructions (a
+                // closure of its own is compiled for the baseline's: its look took 15 % of
+                // the run).
+                #[inline(always)]
+                |j, b, rate, closing_kick| {
+                    // A kept lane's closing kick on its own: the same bits as the block's.
+                    let forecast = &mut watch.forecast;
+                    for l in (0..L).filter(|&l| forecast.keep_at[l] == j) {
+                        let mut lane = Block::<N, 1>::from_states(&[b.lane(l)]);
+                        lane.set_lane(0, &b.lane(l), &b.lane_comp(l));
+                        let mut lane_rate = [[0.0; 1]; N];
+                        for k in 0..N {
+                            lane_rate[k][0] = rate[k][l];
+                        }
+                        apply_kick::<S, U, N, 1>(&mut lane, &lane_rate, closing_kick);
+                        forecast.kept[l] = Some(Start {
+                            step: first_step + j,
+                            state: lane.lane(0),
+                            comp: lane.lane_comp(0),
+                            monitor: None,
+                        });
+                    }
+                    if ends_segment(j) {
+                        end.s = b.s;
+                        if U::COMPENSATED {
+                            end.comp = b.comp;
+                        }
+                        apply_kick::<S, U, N, L>(&mut end, rate, closing_kick);
+                        segment_end(watch, j, &end.s);
+                    }
+                    next_look(&watch.forecast, j)
+                },
             );
-            (current, begun) = (1 - current, j);
-        },
-    );
-    look_and_replay::<S, U, N, L>(
-        sys,
-        stepper,
-        plan,
-        watch,
-        &bs.block.s,
-        &starts[current],
-        (first_step + begun, chunk - begun),
-        &running,
-        pending,
-    );
+        }
+        _ => {
+            let mut j = 0;
+            let mut at = first_look;
+            while j < chunk {
+                let steps = at.min(chunk) - j;
+                run_steps::<S, U, N, L>(
+                    sys,
+                    stepper,
+                    &mut bs.block,
+                    rate,
+                    bs.monitor.as_deref_mut(),
+                    steps,
+                );
+                j += steps;
+                if j == chunk {
+                    break;
+                }
+                // A lane is kept as the steps leave it; looked at as reported.
+                let forecast = &mut watch.forecast;
+                for l in (0..L).filter(|&l| forecast.keep_at[l] == j) {
+                    forecast.kept[l] = Some(Start {
+                        step: first_step + j,
+                        state: bs.block.lane(l),
+                        comp: bs.block.lane_comp(l),
+                        monitor: None,
+                    });
+                }
+                if ends_segment(j) {
+                    let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
+                    segment_end(watch, j, &reported.as_ref().unwrap_or(&bs.block).s);
+                }
+                at = next_look(&watch.forecast, j);
+            }
+        }
+    }
+    let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
+    segment_end(watch, chunk, &reported.as_ref().unwrap_or(&bs.block).s);
 }
 
-/// Looks once at a window of `window` steps that started at `from`, after `at` steps,
-/// and ends at `end`: replays each running lane whose r·v changed sign in it.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn look_and_replay<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: usize>(
+/// `start` after `steps` more steps, as a replay takes them.
+fn advanced<S: SplitHamiltonian<N>, U: Update, const N: usize>(
     sys: &S,
     stepper: &Stepper,
-    plan: &EventPlan,
-    watch: &mut Watch<N, L>,
-    end: &[Lanes<L>; N],
-    from: &Block<N, L>,
-    (at, window): (u64, u64),
-    running: &[bool; L],
-    pending: &mut Vec<Found<N>>,
-) {
-    let window_start_values = watch.previous[0];
-    watch.changed = [0; L];
-    watch.observe(sys, plan, end, (1 << window) - 1);
-    for lane in 0..L {
-        let mask = watch.changed[lane];
-        if mask == 0 || !running[lane] {
-            continue;
-        }
-        let start = Start {
-            step: at,
-            state: from.lane(lane),
-            comp: from.lane_comp(lane),
-            monitor: None,
-        };
-        let ends = (window_start_values[lane], watch.previous[0][lane], window);
-        replay_window::<S, U, N>(
-            sys,
-            stepper,
-            plan,
-            &start,
-            (lane, mask),
-            Some(ends),
-            pending,
-            &mut watch.scratch,
-        );
+    start: &Start<N>,
+    steps: u64,
+) -> Start<N> {
+    if steps == 0 {
+        return *start;
+    }
+    let mut b = Block::<N, 1>::from_states(&[start.state]);
+    b.set_lane(0, &start.state, &start.comp);
+    let mut rate = initial_rate(sys, stepper, &mut b);
+    run_steps::<S, U, N, 1>(sys, stepper, &mut b, &mut rate, None, steps);
+    Start {
+        step: start.step + steps,
+        state: b.lane(0),
+        comp: b.lane_comp(0),
+        monitor: None,
     }
 }
 
@@ -1748,7 +1925,7 @@ mod tests {
     use super::*;
     use crate::engine::Advance;
     use std::cell::Cell;
-    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 
     /// One exported event, for comparisons.
     #[derive(Clone, Debug, PartialEq)]
@@ -1777,9 +1954,14 @@ mod tests {
     }
 
     /// Whether engines look at the apsides after every step, never at a window's end
-    /// only (`apsides_sparse`). Global, for the pool's threads: the tests that set it
+    /// only (`apsis_spacings`). Global, for the pool's threads: the tests that set it
     /// check that it changes nothing, so the others' results stay as they are.
     pub(super) static LOOK_EVERY_STEP: AtomicBool = AtomicBool::new(false);
+
+    /// Steps added to where engines keep a lane's state before its forecast apsis
+    /// (`ApsisForecast::schedule`): global like `LOOK_EVERY_STEP`, and changing nothing
+    /// either.
+    pub(super) static FORECAST_SHIFT: AtomicI64 = AtomicI64::new(0);
 
     /// The locator's cost per event, in sub-steps of the method: a lone orbit (run on
     /// the calling thread) at dt = P/1000, like the cost benchmark's.
@@ -1902,10 +2084,11 @@ mod tests {
         }
     }
 
-    /// The apsides looked at once a window (`apsides_sparse`), inside the method's passes
-    /// at every step (unmonitored: `watched_in_pass`) and by a pass of their own after
-    /// every step (monitored) are the same events, bit for bit, terminal ones and their
-    /// stops included, plain and compensated, in any chunking of the run.
+    /// The apsides looked at once a window or a segment (`apsis_spacings`), with states
+    /// kept where forecast or anywhere else, inside the method's passes at every step
+    /// (unmonitored: `watched_in_pass`) and by a pass of their own after every step
+    /// (monitored) are the same events, bit for bit, terminal ones and their stops
+    /// included, plain and compensated, in any chunking of the run.
     #[test]
     fn apsides_seen_once_a_window_in_the_passes_or_after_each_step_are_the_same() {
         let spec = kepler();
@@ -1921,8 +2104,9 @@ mod tests {
         for method in ["leapfrog", "yoshida4", "blanesmoan6"] {
             for compensated in [false, true] {
                 for terminal in [false, true] {
-                    let watched = |monitor: bool, every_step: bool, calls: &[u64]| {
+                    let watched = |monitor: bool, every_step: bool, shift: i64, calls: &[u64]| {
                         LOOK_EVERY_STEP.store(every_step, Ordering::Relaxed);
+                        FORECAST_SHIFT.store(shift, Ordering::Relaxed);
                         let mut e = spec.engine(method, dt, compensated, monitor, &y).unwrap();
                         e.set_events(apsides(&spec, terminal), None, verbatim_components(&spec))
                             .unwrap();
@@ -1932,28 +2116,34 @@ mod tests {
                             found.extend(records(e.take_events()));
                         }
                         LOOK_EVERY_STEP.store(false, Ordering::Relaxed);
+                        FORECAST_SHIFT.store(0, Ordering::Relaxed);
                         found.sort_by_key(|r| r.orbit);
                         let mut out = vec![0.0; y.len()];
                         e.states(&mut out);
                         (out, found, e.statuses().unwrap())
                     };
                     let what = format!("{method}, compensated {compensated}, terminal {terminal}");
-                    let once_a_window = watched(false, false, &[3, 1500, 1, 2001]);
+                    let once_a_window = watched(false, false, 0, &[3, 1500, 1, 2001]);
                     assert!(
                         once_a_window.1.len() >= 41,
                         "{what}: {} events",
                         once_a_window.1.len()
                     );
-                    for (monitor, every_step, calls) in [
-                        (false, true, &[3, 1500, 1, 2001][..]),
-                        (true, true, &[3, 1500, 1, 2001]),
-                        (true, false, &[3505]),
-                        (false, false, &[700, 5, 2800]),
+                    // States kept too early, too late, or in the segment after.
+                    for (monitor, every_step, shift, calls) in [
+                        (false, true, 0, &[3, 1500, 1, 2001][..]),
+                        (true, true, 0, &[3, 1500, 1, 2001]),
+                        (true, false, 0, &[3505]),
+                        (false, false, 0, &[700, 5, 2800]),
+                        (false, false, -9, &[3505]),
+                        (false, false, 2, &[3505]),
+                        (true, false, 70, &[700, 5, 2800]),
                     ] {
                         assert_eq!(
                             once_a_window,
-                            watched(monitor, every_step, calls),
-                            "{what}: monitor {monitor}, every step {every_step}, calls {calls:?}"
+                            watched(monitor, every_step, shift, calls),
+                            "{what}: monitor {monitor}, every step {every_step}, shift {shift}, \
+                             calls {calls:?}"
                         );
                     }
                 }

@@ -161,14 +161,23 @@ pub fn carried_leapfrog<S: SplitHamiltonian<N>, U: Update, const N: usize, const
     steps: u64,
     seen: impl FnMut(u64, usize, f64),
 ) {
-    carried_leapfrog_looked_at::<S, U, N, L>(sys, c, b, rate, steps, seen, steps, |_, _, _, _| {});
+    carried_leapfrog_looked_at::<S, U, N, L>(
+        sys,
+        c,
+        b,
+        rate,
+        steps,
+        seen,
+        u64::MAX,
+        |_, _, _, _| u64::MAX,
+    );
 }
 
-/// `carried_leapfrog`, handing `look(j, block, rate, h)` the block after every
-/// `every`-th step j < `steps`, its closing kick `h` at `rate` still to come:
-/// a look that leaves the steps carried, where ending them there and starting anew
-/// cost a pass without the pipelining, a closing kick, and a load and store of the
-/// whole block, each time.
+/// `carried_leapfrog`, handing `look(j, block, rate, h)` the block after step j =
+/// `first_look` (if < `steps`) and then after each step j < `steps` the last look
+/// returned, its closing kick `h` at `rate` still to come: a look that leaves the steps
+/// carried, where ending them there and starting anew cost a pass without the
+/// pipelining, a closing kick, and a load and store of the whole block, each time.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn carried_leapfrog_looked_at<
@@ -183,16 +192,15 @@ pub fn carried_leapfrog_looked_at<
     rate: &mut [Lanes<L>; N],
     steps: u64,
     mut seen: impl FnMut(u64, usize, f64),
-    every: u64,
-    mut look: impl FnMut(u64, &Block<N, L>, &[Lanes<L>; N], f64),
+    first_look: u64,
+    mut look: impl FnMut(u64, &Block<N, L>, &[Lanes<L>; N], f64) -> u64,
 ) {
     let (h_kick, h_drift, h_last) = (c.kicks[0], c.drifts[0], c.kicks[1]);
     sys.kick_drift_rate::<U, L>(b, rate, None, h_kick, h_drift, None);
-    let mut next_look = every;
+    let mut next_look = first_look;
     for j in 1..steps {
         if j == next_look {
-            look(j, b, rate, h_last);
-            next_look += every;
+            next_look = look(j, b, rate, h_last);
         }
         sys.kick_drift_rate_seen::<U, L>(b, rate, Some(h_last), h_kick, h_drift, None, |l, g| {
             seen(j - 1, l, g)

@@ -1,7 +1,7 @@
 //! The Kepler problem of the relative coordinate, H = ½|v|² − GM/|r| per unit reduced
 //! mass. Drift: r += h v. Kick: v += h a(r), with a = −GM r/|r|³.
 
-use super::{cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, Kepler};
+use super::{cross, lane_r2, lane_v2, on_radial_orbit, plunged_through_centre, vec3, Kepler};
 use crate::lanes::{closer, Block, Lanes, Update};
 use crate::systems::{Fault, SplitHamiltonian};
 
@@ -257,6 +257,28 @@ impl SplitHamiltonian<6> for Kepler {
         }
         spacing
     }
+
+    /// On a bound orbit, from the mean anomaly M = E − e sin E, its eccentric anomaly E
+    /// read off e cos E = 1 − r/a and e sin E = r·v/√(GM a): the apsides are at M = 0
+    /// and π, a mean motion √(GM/a³) apart from it. None on an unbound one.
+    fn time_to_apsis(&self, s: &[f64; 6], forward: bool) -> f64 {
+        let (r, v) = (vec3(&s[..3]), vec3(&s[3..]));
+        let energy = 0.5 * v.norm_squared() - self.gm / r.norm();
+        if !(energy < 0.0) {
+            return f64::NAN;
+        }
+        let a = -self.gm / (2.0 * energy);
+        let e_sin = r.dot(&v) / (self.gm * a).sqrt();
+        let e_cos = 1.0 - r.norm() / a;
+        let mean = (e_sin.atan2(e_cos) - e_sin).rem_euclid(std::f64::consts::TAU);
+        let since_last = mean % std::f64::consts::PI;
+        let to_go = if forward {
+            std::f64::consts::PI - since_last
+        } else {
+            since_last
+        };
+        to_go * (a * a * a / self.gm).sqrt()
+    }
 }
 
 /// Lanes the force evaluation of `kick_kick_drift_rate_pipelined` trails its updates by.
@@ -504,5 +526,33 @@ mod tests {
                 "{method}"
             );
         }
+    }
+
+    /// On an ellipse of a = 2, e = 0.6 about GM = 3, at eccentric anomalies around it:
+    /// the time to the next apsis and back to the last, from Kepler's equation.
+    #[test]
+    fn the_time_to_an_apsis_is_the_mean_anomaly_still_to_go() {
+        let (gm, a, e) = (3.0, 2.0, 0.6);
+        let k = Kepler(KeplerParams::new(gm, None, 0.0));
+        let n = (gm / (a * a * a)).sqrt();
+        let pi = std::f64::consts::PI;
+        for big_e in [0.1, 1.0, 3.0, 3.3, 4.5, 6.2] {
+            let (s, c) = f64::sin_cos(big_e);
+            let speed = (gm / a).sqrt() / (1.0 - e * c);
+            let b = (1.0 - e * e).sqrt();
+            let state = [a * (c - e), a * b * s, 0.0, -speed * s, speed * b * c, 0.0];
+            let since = (big_e - e * s) % pi / n;
+            let to_go = pi / n - since;
+            assert!(
+                (k.time_to_apsis(&state, true) - to_go).abs() < 1e-12,
+                "E = {big_e}"
+            );
+            assert!(
+                (k.time_to_apsis(&state, false) - since).abs() < 1e-12,
+                "E = {big_e}"
+            );
+        }
+        let unbound = [1.0, 0.0, 0.0, 0.0, 3.0, 0.0];
+        assert!(k.time_to_apsis(&unbound, true).is_nan());
     }
 }
