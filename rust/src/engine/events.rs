@@ -373,7 +373,7 @@ impl EventPlan {
     /// Whether the plan watches a Kepler orbit's apsides alone: r·v of the internal
     /// slots 0 to 5, which they hold verbatim, with no grazing passes. A system's own
     /// passes can watch that function (`watched_in_pass`), and its sign changes are half
-    /// a period apart (`apsides_sparse`).
+    /// a period apart (`apsis_spacings`).
     fn watches_apsides_alone(&self) -> bool {
         self.verbatim >= 6
             && !self.watches_grazing()
@@ -447,6 +447,8 @@ struct ApsisForecast<const N: usize, const L: usize> {
     next: [f64; L],
     /// The run's step count at the last apsis met; NaN where unknown.
     last: [f64; L],
+    /// Steps between two apsides, on the orbit when it was forecast; NaN where unknown.
+    apart: [f64; L],
     /// Steps into the current chunk after which the state is kept; `u64::MAX`: none.
     keep_at: [u64; L],
     kept: [Option<Start<N>>; L],
@@ -457,6 +459,7 @@ impl<const N: usize, const L: usize> ApsisForecast<N, L> {
         ApsisForecast {
             next: [f64::NAN; L],
             last: [f64::NAN; L],
+            apart: [f64::NAN; L],
             keep_at: [u64::MAX; L],
             kept: [None; L],
         }
@@ -464,12 +467,13 @@ impl<const N: usize, const L: usize> ApsisForecast<N, L> {
 
     /// Sets `lane`'s keep step for its next apsis, if that falls after `now` steps of
     /// the chunk starting at step `first`, `chunk` steps long.
-    fn schedule(&mut self, lane: usize, apart: f64, first: u64, chunk: u64, now: u64) {
+    fn schedule(&mut self, lane: usize, first: u64, chunk: u64, now: u64) {
         #[cfg(test)]
         let shift = tests::FORECAST_SHIFT.load(std::sync::atomic::Ordering::Relaxed) as f64;
         #[cfg(not(test))]
         let shift = 0.0;
-        let keep = (self.next[lane] - first as f64 - keep_margin(apart) + shift).floor();
+        let margin = keep_margin(self.apart[lane]);
+        let keep = (self.next[lane] - first as f64 - margin + shift).floor();
         self.keep_at[lane] = if !(keep < chunk as f64) {
             u64::MAX
         } else if keep <= now as f64 {
@@ -485,8 +489,9 @@ impl<const N: usize, const L: usize> ApsisForecast<N, L> {
 
     /// After an apsis at step count `t`: the next is expected the last two's distance
     /// on (the method's orbit keeps its own period, not quite its energy's), or, with
-    /// no last one close to the energy's half period `apart`, that far on.
-    fn met(&mut self, lane: usize, t: f64, apart: f64) {
+    /// no last one close to the forecast's distance, that far on.
+    fn met(&mut self, lane: usize, t: f64) {
+        let apart = self.apart[lane];
         let measured = t - self.last[lane];
         let spacing = if measured > 0.5 * apart && measured < 2.0 * apart {
             measured
@@ -498,11 +503,12 @@ impl<const N: usize, const L: usize> ApsisForecast<N, L> {
     }
 }
 
-/// Steps before a lane's expected apsis its state is kept: one for the step the apsis
-/// falls in, and a thousandth of the steps between two for the forecast's error
-/// (the leapfrog's, both apsides at dt = P/1000, e = 0.5: a few hundredths of a step).
+/// Steps before a lane's expected apsis its state is kept, for the forecast's error: a
+/// tenth of a step and a thousandth of the steps between two apsides (the leapfrog's,
+/// both apsides at dt = P/1000, e = 0.5: a few hundredths of a step). The state is kept
+/// after the whole steps before that: a replay takes one or two steps.
 fn keep_margin(apart: f64) -> f64 {
-    1.0 + 1e-3 * apart
+    0.1 + 1e-3 * apart
 }
 
 /// Steps of the forecast run's longest stretch between two looks at every lane's r·v
@@ -1266,18 +1272,18 @@ fn crossings_in_step<S: SplitHamiltonian<N>, U: Update, const N: usize>(
 /// half again a plain leapfrog step.
 const WINDOW: u64 = 8;
 
-/// Steps of a window looked at once (`apsides_sparse`), except the leapfrog's: a replay
-/// goes back half as far as from `WINDOW`'s, and a window's end costs one look at r·v
-/// and a copy of the block (the leapfrog's windows are `WINDOW` long: each also costs
-/// a closing kick, on the copy, see `run_sparse_leapfrog`). yoshida4's events, both
-/// apsides at dt = P/1000: 3.06 ns per orbit-step at 8, 2.72 at 4, 3.31 at 2; the
-/// leapfrog's 2.35 at 8, 2.41 at 4.
+/// Steps of a window of terminal apsides looked at once (`apsis_spacings`), except the
+/// leapfrog's: a replay goes back half as far as from `WINDOW`'s, and a window's end
+/// costs one look at r·v and a copy of the block. yoshida4's events, both apsides at
+/// dt = P/1000: 3.06 ns per orbit-step at 8, 2.72 at 4, 3.31 at 2; the leapfrog's 2.35
+/// at 8, 2.41 at 4 (before non-terminal ones were forecast, `run_forecast_apsides`).
 const SPARSE_WINDOW: u64 = 4;
 
 /// Runs `chunk` steps of the block (which started the chunk as `chunk_start`, after
-/// `first_step` steps) in windows of `WINDOW` (`SPARSE_WINDOW` where looked at once), watching the event functions after each
-/// step, then replays alone each lane whose functions changed sign in the window, from
-/// the window's start, locating its crossings in the steps that changed. Their events go
+/// `first_step` steps) in windows of `WINDOW` (`SPARSE_WINDOW` where looked at once;
+/// non-terminal apsides far enough apart: `run_forecast_apsides`), watching the event
+/// functions after each step, then replays alone each lane whose functions changed sign
+/// in the window, from the window's start, locating its crossings in the steps that changed. Their events go
 /// to `pending`; a lane that meets a terminal event stops there (unless a fault came
 /// first in the chunk: then it stops at the fault) and is parked. Returns whether a lane
 /// was parked. Inlined into the kernel, so that it is compiled for the kernel's vector
@@ -1300,7 +1306,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
     let mut done = 0;
     let spacing = apsis_spacings(sys, plan, bs);
     let sparse = spacing.as_ref().and_then(|s| sparse_window(s, plan.dt, bs));
-    if let (Some(spacing), Some(segment)) = (spacing, sparse) {
+    if let Some(segment) = sparse {
         if !plan.stops_orbits() {
             run_forecast_apsides::<S, U, N, L>(
                 sys,
@@ -1311,7 +1317,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
                 watch,
                 chunk_start,
                 (first_step, chunk),
-                (&spacing, segment),
+                segment,
                 pending,
             );
             return false;
@@ -1456,7 +1462,7 @@ pub fn run_watched<S: SplitHamiltonian<N>, U: Update, const N: usize, const L: u
 /// The non-terminal apsides of Kepler orbits at least `SPARSE_APSIDES` segments of
 /// `segment` steps apart (`sparse_window`), watched by a forecast: each lane's next
 /// apsis is expected where its orbit's mean anomaly next reaches 0 or π
-/// (`SplitHamiltonian::time_to_apsis`), then the last two apsides' distance on; its
+/// (`SplitHamiltonian::apsis_times`), then the last two apsides' distance on; its
 /// state is kept a step or so before (`keep_margin`), and r·v is looked at once a
 /// segment. A lane whose r·v changed sign in a segment is replayed from its kept state
 /// when that precedes the change, else from the segment's start, reached from the
@@ -1476,14 +1482,10 @@ fn run_forecast_apsides<S: SplitHamiltonian<N>, U: Update, const N: usize, const
     watch: &mut Watch<N, L>,
     chunk_start: &BlockState<N, L>,
     (first_step, chunk): (u64, u64),
-    (spacing, segment): (&Lanes<L>, u64),
+    segment: u64,
     pending: &mut Vec<Found<N>>,
 ) {
     let running: [bool; L] = std::array::from_fn(|l| l < bs.lanes && bs.running(l));
-    let mut apart = [0.0; L];
-    for l in 0..L {
-        apart[l] = spacing[l] / plan.dt.abs();
-    }
     let lane_start = |l: usize| Start {
         step: first_step,
         state: chunk_start.block.lane(l),
@@ -1493,11 +1495,12 @@ fn run_forecast_apsides<S: SplitHamiltonian<N>, U: Update, const N: usize, const
     let forecast = &mut watch.forecast;
     for l in (0..L).filter(|&l| running[l]) {
         if !(forecast.next[l] >= first_step as f64) {
-            let ahead = sys.time_to_apsis(&chunk_start.block.lane(l), plan.dt > 0.0);
+            let (ahead, apart) = sys.apsis_times(&chunk_start.block.lane(l), plan.dt > 0.0);
             forecast.next[l] = first_step as f64 + ahead / plan.dt.abs();
+            forecast.apart[l] = apart / plan.dt.abs();
             forecast.last[l] = f64::NAN;
         }
-        forecast.schedule(l, apart[l], first_step, chunk, 0);
+        forecast.schedule(l, first_step, chunk, 0);
         forecast.kept[l] = (forecast.keep_at[l] == 0).then(|| lane_start(l));
     }
     // The chunk's next look: a segment's end or a lane's keep step.
@@ -1510,12 +1513,28 @@ fn run_forecast_apsides<S: SplitHamiltonian<N>, U: Update, const N: usize, const
     };
     let first_look = next_look(&watch.forecast, 0);
     // At the end of a segment, `j` steps into the chunk, the block's states as reported.
-    let mut segment_end = |watch: &mut Watch<N, L>, j: u64, seen: &[Lanes<L>; N]| {
+    let mut segment_end = |watch: &mut Watch<N, L>,
+                           j: u64,
+                           (s, comp): (&[Lanes<L>; N], &[Lanes<L>; N]),
+                           seen: &[Lanes<L>; N]| {
         {
             let from = (j - 1) / segment * segment;
             let window_start_values = watch.previous[0];
             watch.changed = [0; L];
             watch.observe(sys, plan, seen, 1);
+            // A lane kept for an apsis still to come is kept anew here, where the next
+            // segment starts: its replay then needs no steps from an earlier segment.
+            let forecast = &mut watch.forecast;
+            for l in (0..L).filter(|&l| running[l] && watch.changed[l] == 0) {
+                if forecast.kept[l].is_some_and(|k| k.step >= first_step + from) && j < chunk {
+                    forecast.kept[l] = Some(Start {
+                        step: first_step + j,
+                        state: std::array::from_fn(|k| s[k][l]),
+                        comp: std::array::from_fn(|k| comp[k][l]),
+                        monitor: None,
+                    });
+                }
+            }
             for l in (0..L).filter(|&l| running[l] && watch.changed[l] != 0) {
                 let found = pending.len();
                 let end = first_step + j;
@@ -1552,8 +1571,8 @@ fn run_forecast_apsides<S: SplitHamiltonian<N>, U: Update, const N: usize, const
                 }
                 if let Some(f) = pending[found..].last() {
                     let forecast = &mut watch.forecast;
-                    forecast.met(l, f.step as f64 + f.theta, apart[l]);
-                    forecast.schedule(l, apart[l], first_step, chunk, j);
+                    forecast.met(l, f.step as f64 + f.theta);
+                    forecast.schedule(l, first_step, chunk, j);
                 }
             }
         }
@@ -1598,7 +1617,7 @@ fn run_forecast_apsides<S: SplitHamiltonian<N>, U: Update, const N: usize, const
                             end.comp = b.comp;
                         }
                         apply_kick::<S, U, N, L>(&mut end, rate, closing_kick);
-                        segment_end(watch, j, &end.s);
+                        segment_end(watch, j, (&end.s, &end.comp), &end.s);
                     }
                     next_look(&watch.forecast, j)
                 },
@@ -1633,14 +1652,16 @@ fn run_forecast_apsides<S: SplitHamiltonian<N>, U: Update, const N: usize, const
                 }
                 if ends_segment(j) {
                     let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
-                    segment_end(watch, j, &reported.as_ref().unwrap_or(&bs.block).s);
+                    let seen = &reported.as_ref().unwrap_or(&bs.block).s;
+                    segment_end(watch, j, (&bs.block.s, &bs.block.comp), seen);
                 }
                 at = next_look(&watch.forecast, j);
             }
         }
     }
     let reported = stepper.reported::<S, U, N, L>(sys, &bs.block);
-    segment_end(watch, chunk, &reported.as_ref().unwrap_or(&bs.block).s);
+    let seen = &reported.as_ref().unwrap_or(&bs.block).s;
+    segment_end(watch, chunk, (&bs.block.s, &bs.block.comp), seen);
 }
 
 /// `start` after `steps` more steps, as a replay takes them.

@@ -184,10 +184,11 @@ pub trait SplitHamiltonian<const N: usize>: Send + Sync + Clone + 'static {
     }
 
     /// The time along the exact flow from one lane's state to the next zero of r·v of
-    /// slots 0–5 (`forward`), or back to the last one: where an event watch expects an
-    /// apsis, so that it keeps the state just before it. NaN where the system knows none.
-    fn time_to_apsis(&self, _s: &[f64; N], _forward: bool) -> f64 {
-        f64::NAN
+    /// slots 0–5 (`forward`), or back to the last one, and the time between two: where
+    /// an event watch expects an apsis, so that it keeps the state just before it. NaN
+    /// where the system knows none.
+    fn apsis_times(&self, _s: &[f64; N], _forward: bool) -> (f64, f64) {
+        (f64::NAN, f64::NAN)
     }
 
     /// Whether `force_gradient` is implemented, so that the force-gradient methods apply.

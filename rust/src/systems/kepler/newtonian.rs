@@ -240,19 +240,29 @@ impl SplitHamiltonian<6> for Kepler {
         self.0.fault(s, closest)
     }
 
-    /// Pericentre to apocentre is half a period, P/2 = π √(a³/GM) with a = −GM/(2E).
+    /// Pericentre to apocentre is half a period, P/2 = π √(a³/GM) with a = −GM/(2E);
+    /// but no more than `PERICENTRE_TIMES` the pericentre's dynamical time √(r_p³/GM),
+    /// r_p = a(1 − e): a method's orbit that does not resolve its pericentre passage is
+    /// no ellipse, and its r·v may change sign sooner.
     #[inline(always)]
     fn apsis_spacing<const L: usize>(&self, s: &[Lanes<L>; 6]) -> Lanes<L> {
         let e = self.energy(s);
+        let h = cross(s, 0, 3);
         let mut spacing = [0.0; L];
         for l in 0..L {
             let a = -self.gm / (2.0 * e[l]);
+            let h2 = h[0][l] * h[0][l] + h[1][l] * h[1][l] + h[2][l] * h[2][l];
+            let ecc = (1.0 + 2.0 * e[l] * h2 / (self.gm * self.gm))
+                .max(0.0)
+                .sqrt();
+            let rp = h2 / (self.gm * (1.0 + ecc));
+            let passage = PERICENTRE_TIMES * (rp * rp * rp / self.gm).sqrt();
             spacing[l] = if !e[l].is_finite() {
                 0.0
             } else if e[l] >= 0.0 {
-                f64::INFINITY
+                passage
             } else {
-                std::f64::consts::PI * (a * a * a / self.gm).sqrt()
+                (std::f64::consts::PI * (a * a * a / self.gm).sqrt()).min(passage)
             };
         }
         spacing
@@ -260,12 +270,12 @@ impl SplitHamiltonian<6> for Kepler {
 
     /// On a bound orbit, from the mean anomaly M = E − e sin E, its eccentric anomaly E
     /// read off e cos E = 1 − r/a and e sin E = r·v/√(GM a): the apsides are at M = 0
-    /// and π, a mean motion √(GM/a³) apart from it. None on an unbound one.
-    fn time_to_apsis(&self, s: &[f64; 6], forward: bool) -> f64 {
+    /// and π, a mean motion √(GM/a³) apart from it. NaN on an unbound orbit.
+    fn apsis_times(&self, s: &[f64; 6], forward: bool) -> (f64, f64) {
         let (r, v) = (vec3(&s[..3]), vec3(&s[3..]));
         let energy = 0.5 * v.norm_squared() - self.gm / r.norm();
         if !(energy < 0.0) {
-            return f64::NAN;
+            return (f64::NAN, f64::NAN);
         }
         let a = -self.gm / (2.0 * energy);
         let e_sin = r.dot(&v) / (self.gm * a).sqrt();
@@ -277,9 +287,14 @@ impl SplitHamiltonian<6> for Kepler {
         } else {
             since_last
         };
-        to_go * (a * a * a / self.gm).sqrt()
+        let time = (a * a * a / self.gm).sqrt();
+        (to_go * time, std::f64::consts::PI * time)
     }
 }
+
+/// Pericentre dynamical times that bound `apsis_spacing`: the sparse looks then need
+/// dt ≤ √(r_p³/GM)/2 (at e = 0.9, dt ≤ P/400).
+const PERICENTRE_TIMES: f64 = 8.0;
 
 /// Lanes the force evaluation of `kick_kick_drift_rate_pipelined` trails its updates by.
 const FORCE_LAG: usize = 16;
@@ -529,7 +544,8 @@ mod tests {
     }
 
     /// On an ellipse of a = 2, e = 0.6 about GM = 3, at eccentric anomalies around it:
-    /// the time to the next apsis and back to the last, from Kepler's equation.
+    /// the time to the next apsis, back to the last, and between two, from Kepler's
+    /// equation.
     #[test]
     fn the_time_to_an_apsis_is_the_mean_anomaly_still_to_go() {
         let (gm, a, e) = (3.0, 2.0, 0.6);
@@ -544,15 +560,16 @@ mod tests {
             let since = (big_e - e * s) % pi / n;
             let to_go = pi / n - since;
             assert!(
-                (k.time_to_apsis(&state, true) - to_go).abs() < 1e-12,
+                (k.apsis_times(&state, true).0 - to_go).abs() < 1e-12,
                 "E = {big_e}"
             );
             assert!(
-                (k.time_to_apsis(&state, false) - since).abs() < 1e-12,
+                (k.apsis_times(&state, false).0 - since).abs() < 1e-12,
                 "E = {big_e}"
             );
+            assert!((k.apsis_times(&state, true).1 - pi / n).abs() < 1e-12);
         }
         let unbound = [1.0, 0.0, 0.0, 0.0, 3.0, 0.0];
-        assert!(k.time_to_apsis(&unbound, true).is_nan());
+        assert!(k.apsis_times(&unbound, true).0.is_nan());
     }
 }
