@@ -16,3 +16,15 @@ pub mod systems;
 mod python;
 
 pub use error::Error;
+
+// The integration tests (rust/tests: the public API only, as a user's crate sees it) are
+// compiled into this library's own test binary: as test crates of their own they made
+// `cargo test` compile the whole core a second time, half of its build.
+#[cfg(test)]
+extern crate self as keplerfast;
+#[cfg(test)]
+#[path = "../tests/engine.rs"]
+mod engine_tests;
+#[cfg(test)]
+#[path = "../tests/fuzz_core.rs"]
+mod fuzz_core_tests;
